@@ -1,0 +1,226 @@
+"""Camera model (pinhole depth sensor) and camera poses.
+
+Poses follow Blender's camera convention so they map 1:1 onto Blender camera objects: the
+camera looks along its local −Z axis with local +Y up and +X to the right of the image.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import CellError
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole sensor: full fields of view (degrees), resolution (pixels), depth range (m).
+
+    ``near``/``far`` bound the depth measured along the optical axis.
+    """
+
+    name: str
+    hfov_deg: float
+    vfov_deg: float
+    width: int
+    height: int
+    near: float
+    far: float
+
+    @property
+    def tan_half_h(self) -> float:
+        return math.tan(math.radians(self.hfov_deg) / 2.0)
+
+    @property
+    def tan_half_v(self) -> float:
+        return math.tan(math.radians(self.vfov_deg) / 2.0)
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name, "hfov_deg": self.hfov_deg, "vfov_deg": self.vfov_deg,
+            "width": self.width, "height": self.height, "near": self.near, "far": self.far,
+        }
+
+
+#: Intel RealSense D435. Depth stream as used by Oščádal et al. 2023 (87°×58°, 640×480);
+#: the depth range is the sensor's specified 0.105 m minimum to ~10 m.
+PRESETS = {
+    "d435-depth": CameraModel("d435-depth", 87.0, 58.0, 640, 480, 0.105, 10.0),
+    "d435-rgb": CameraModel("d435-rgb", 69.0, 42.0, 1280, 720, 0.105, 10.0),
+}
+
+_OVERRIDABLE = ("hfov_deg", "vfov_deg", "width", "height", "near", "far")
+
+
+def camera_model(name: str = "d435-depth", **overrides) -> CameraModel:
+    """A preset (``d435-depth``, ``d435-rgb``) with optional overrides, or ``custom``.
+
+    ``custom`` needs every field: hfov_deg, vfov_deg, width, height, near, far.
+    """
+    unknown = set(overrides) - set(_OVERRIDABLE)
+    if unknown:
+        raise CellError(f"camera: unknown setting(s) {sorted(unknown)}; allowed: {list(_OVERRIDABLE)}")
+    if name == "custom":
+        missing = [k for k in _OVERRIDABLE if k not in overrides]
+        if missing:
+            raise CellError(f"camera.model = 'custom' needs {missing} as well")
+        model = CameraModel("custom", **{k: overrides[k] for k in _OVERRIDABLE})
+    elif name in PRESETS:
+        model = replace(PRESETS[name], **overrides)
+    else:
+        raise CellError(f"camera.model = {name!r} is unknown; use one of {sorted(PRESETS) + ['custom']}")
+    return validate_camera_model(model)
+
+
+def validate_camera_model(model: CameraModel) -> CameraModel:
+    """Return a copy with proper types, or raise :class:`CellError` naming the bad field."""
+    try:
+        model = replace(model, hfov_deg=float(model.hfov_deg), vfov_deg=float(model.vfov_deg),
+                        width=int(model.width), height=int(model.height),
+                        near=float(model.near), far=float(model.far))
+    except (TypeError, ValueError) as exc:
+        raise CellError(f"camera: fields must be numbers ({exc})") from None
+    for key in ("hfov_deg", "vfov_deg"):
+        value = getattr(model, key)
+        if not 0.0 < value < 180.0:
+            raise CellError(f"camera.{key} = {value}: must be between 0 and 180 degrees")
+    if model.width < 1 or model.height < 1:
+        raise CellError(f"camera resolution {model.width}x{model.height}: width and height must be >= 1 pixel")
+    if not 0.0 <= model.near < model.far:
+        raise CellError(f"camera depth range [{model.near}, {model.far}] m: need 0 <= near < far")
+    return model
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Camera position (m, world) and orthonormal viewing direction ``forward`` and ``up``."""
+
+    position: tuple
+    forward: tuple
+    up: tuple
+
+    @property
+    def right(self) -> np.ndarray:
+        return np.cross(np.asarray(self.forward), np.asarray(self.up))
+
+    def rotation_matrix(self) -> np.ndarray:
+        """World rotation of a Blender camera object: columns are local x, y, z in world."""
+        f = np.asarray(self.forward, float)
+        u = np.asarray(self.up, float)
+        return np.column_stack([np.cross(f, u), u, -f])
+
+    def quaternion_wxyz(self) -> tuple:
+        """The rotation matrix as a unit quaternion (w, x, y, z) with w >= 0."""
+        return tuple(float(v) for v in matrix_to_quaternion(self.rotation_matrix()))
+
+    def as_dict(self) -> dict:
+        return {
+            "position": [float(v) for v in self.position],
+            "forward": [float(v) for v in self.forward],
+            "up": [float(v) for v in self.up],
+            "quaternion_wxyz": list(self.quaternion_wxyz()),
+        }
+
+
+def look_at(position, target) -> CameraPose:
+    """Pose at ``position`` whose optical axis passes through ``target`` (world Z is "up").
+
+    When the axis is (anti)parallel to Z, world +Y serves as the up reference instead.
+    """
+    p = np.asarray(position, float)
+    f = np.asarray(target, float) - p
+    norm = np.linalg.norm(f)
+    if norm < 1e-12:
+        raise CellError(f"camera at {p.tolist()} is aimed at its own position; move the target")
+    f /= norm
+    ref = np.array([0.0, 0.0, 1.0]) if abs(f[2]) < 0.999999 else np.array([0.0, 1.0, 0.0])
+    right = np.cross(f, ref)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    return CameraPose(tuple(p.tolist()), tuple(f.tolist()), tuple(up.tolist()))
+
+
+def pose_from_quaternion(position, quaternion_wxyz) -> CameraPose:
+    """Pose of a Blender camera object with world location and rotation quaternion."""
+    rot = quaternion_to_matrix(quaternion_wxyz)
+    return CameraPose(tuple(float(v) for v in position), tuple((-rot[:, 2]).tolist()), tuple(rot[:, 1].tolist()))
+
+
+def pose_from_vectors(position, forward, up=None) -> CameraPose:
+    """Pose from a viewing direction; ``up`` is orthogonalised (default: as in :func:`look_at`)."""
+    p = np.asarray(position, float)
+    f = np.asarray(forward, float)
+    if f.shape != (3,) or np.linalg.norm(f) < 1e-12:
+        raise CellError(f"camera forward {f.tolist()}: need a non-zero [x, y, z] direction")
+    if up is None:
+        return look_at(p, p + f)
+    f = f / np.linalg.norm(f)
+    u = np.asarray(up, float)
+    u = u - f * np.dot(u, f)
+    if np.linalg.norm(u) < 1e-9:
+        raise CellError(f"camera up {np.asarray(up).tolist()} is parallel to forward; give a perpendicular up")
+    u /= np.linalg.norm(u)
+    return CameraPose(tuple(p.tolist()), tuple(f.tolist()), tuple(u.tolist()))
+
+
+def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(rot, float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def quaternion_to_matrix(q) -> np.ndarray:
+    """3×3 rotation matrix of a quaternion (w, x, y, z); it is normalised first."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def camera_frame_coords(pose: CameraPose, points: np.ndarray) -> np.ndarray:
+    """Points (n, 3) in the camera's (right, up, depth-along-axis) coordinates (m)."""
+    d = np.asarray(points, float) - np.asarray(pose.position, float)
+    basis = np.column_stack([pose.right, np.asarray(pose.up, float), np.asarray(pose.forward, float)])
+    return d @ basis
+
+
+def in_frustum(model: CameraModel, pose: CameraPose, points: np.ndarray) -> np.ndarray:
+    """Boolean mask of points (n, 3) inside the viewing frustum (FOV and [near, far] depth)."""
+    c = camera_frame_coords(pose, points)
+    depth = c[:, 2]
+    return ((depth >= model.near) & (depth <= model.far)
+            & (np.abs(c[:, 0]) <= depth * model.tan_half_h)
+            & (np.abs(c[:, 1]) <= depth * model.tan_half_v))
+
+
+def pixel_ray_directions(model: CameraModel, pose: CameraPose) -> np.ndarray:
+    """World directions (H*W, 3) through every pixel centre, scaled to unit *depth*.
+
+    A point at ray parameter s lies at depth s along the optical axis, so the [near, far]
+    limits become simple bounds on s.
+    """
+    u = ((np.arange(model.width) + 0.5) / model.width * 2.0 - 1.0) * model.tan_half_h
+    v = (1.0 - (np.arange(model.height) + 0.5) / model.height * 2.0) * model.tan_half_v
+    uu, vv = np.meshgrid(u, v)
+    f = np.asarray(pose.forward, float)
+    return (f[None, :] + uu.reshape(-1, 1) * pose.right[None, :]
+            + vv.reshape(-1, 1) * np.asarray(pose.up, float)[None, :])

@@ -1,0 +1,289 @@
+"""Robots from URDF: load with yourdfpy, drive through joint waypoints, sample hazard meshes.
+
+``package://NAME/...`` URIs resolve against the URDF's own folders, installed Python
+packages (including cmeel's ``site-packages/cmeel.prefix/share``, where example-robot-data
+lives) and ``ROS_PACKAGE_PATH`` / ``AMENT_PREFIX_PATH``.
+"""
+
+from __future__ import annotations
+
+import os
+import site
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CellError
+from .transforms import apply, pose_matrix
+from .workcell import HazardBody
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    """A rigid part attached to a robot link. Shapes: box (size), cylinder (radius, length
+    along local z, centred), mesh (file, scale). ``position`` (m) / ``rpy`` (rad) in the link frame."""
+
+    name: str
+    link: str
+    shape: str
+    size: tuple = ()
+    radius: float = 0.0
+    length: float = 0.0
+    file: str = ""
+    scale: float = 1.0
+    position: tuple = (0.0, 0.0, 0.0)
+    rpy: tuple = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot and its work cycle.
+
+    ``waypoints`` (W, J) rad at ``waypoint_times`` (W,) s, in the order of ``joints``; the motion
+    between waypoints is a smooth point-to-point move (smoothstep, zero velocity at each
+    waypoint), and wraps from the last waypoint back to the first over ``period − t_last + t_0``.
+    """
+
+    urdf: str
+    base_position: tuple = (0.0, 0.0, 0.0)
+    base_rpy: tuple = (0.0, 0.0, 0.0)
+    joints: tuple = ()
+    waypoint_times: tuple = ()
+    waypoints: tuple = ()
+    labels: tuple = ()
+    period: float = 0.0
+    step: float = 0.1
+    geometry: str = "collision"
+    tools: tuple = ()
+
+
+def _package_roots() -> list:
+    roots = []
+    for sp in list(site.getsitepackages()) + [site.getusersitepackages()] + sys.path:
+        if sp and os.path.isdir(sp):
+            roots += [os.path.join(sp, "cmeel.prefix", "share"), sp]
+    roots.append(os.path.join(sys.prefix, "share"))
+    for var in ("ROS_PACKAGE_PATH", "AMENT_PREFIX_PATH"):
+        for entry in os.environ.get(var, "").split(os.pathsep):
+            if entry:
+                roots += [entry, os.path.join(entry, "share")]
+    return roots
+
+
+def resolve_uri(uri: str, base_dir: Path) -> Path:
+    """Path of a URDF resource (``package://``, ``file://`` or relative to ``base_dir``).
+
+    Returns the best guess even when it does not exist, so the caller can name it.
+    """
+    if uri.startswith("file://"):
+        return Path(uri[len("file://"):])
+    if uri.startswith("package://"):
+        rest = uri[len("package://"):]
+        package, _, rel = rest.partition("/")
+        for ancestor in [base_dir, *base_dir.parents]:
+            if ancestor.name == package and (ancestor / rel).exists():
+                return ancestor / rel
+        for root in _package_roots():
+            candidate = Path(root) / package / rel
+            if candidate.exists():
+                return candidate
+        return Path(rest)
+    path = Path(uri)
+    return path if path.is_absolute() else base_dir / path
+
+
+def load_urdf(path: Path):
+    """Parse a URDF with yourdfpy (no meshes yet); a clear :class:`CellError` if it fails."""
+    import yourdfpy
+
+    if not path.is_file():
+        raise CellError(f"robot.urdf: {path} does not exist; check the path (relative to the cell file) or install the package that ships it")
+    from lxml import etree
+
+    try:
+        # yourdfpy silently "recovers" from broken XML; a strict parse first gives the real error.
+        root = etree.parse(str(path)).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise CellError(f"robot.urdf: {path} is not a valid URDF (XML error: {exc}); fix or replace the file") from None
+    if root.tag != "robot":
+        raise CellError(f"robot.urdf: {path} is not a valid URDF (root element <{root.tag}>, expected <robot>)")
+    try:
+        robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True,
+                                   build_collision_scene_graph=False)
+    except Exception as exc:  # lxml / yourdfpy raise many types for a malformed file
+        raise CellError(f"robot.urdf: {path} is not a valid URDF ({type(exc).__name__}: {exc}); fix or replace the file") from None
+    if robot.num_actuated_joints == 0:
+        raise CellError(f"robot.urdf: {path} has no movable joints; a hazard robot needs at least one")
+    return robot
+
+
+def _geometry_mesh(geometry, base_dir: Path, where: str):
+    import trimesh
+
+    if geometry.mesh is not None:
+        path = resolve_uri(geometry.mesh.filename, base_dir)
+        if not path.is_file():
+            raise CellError(f"{where}: mesh {geometry.mesh.filename!r} not found (looked for {path}); install the package or fix the path")
+        try:
+            mesh = trimesh.load(str(path), force="mesh", process=False)
+        except Exception as exc:
+            raise CellError(f"{where}: mesh {path} could not be read ({exc}); re-export it as STL/OBJ") from None
+        if geometry.mesh.scale is not None:
+            mesh.apply_scale(np.asarray(geometry.mesh.scale, float))
+        return mesh
+    if geometry.box is not None:
+        return trimesh.creation.box(extents=geometry.box.size)
+    if geometry.cylinder is not None:
+        return trimesh.creation.cylinder(radius=geometry.cylinder.radius, height=geometry.cylinder.length, sections=24)
+    if geometry.sphere is not None:
+        return trimesh.creation.icosphere(subdivisions=2, radius=geometry.sphere.radius)
+    raise CellError(f"{where}: geometry type not supported; use mesh, box, cylinder or sphere")
+
+
+def link_meshes(robot, urdf_path: Path, geometry: str = "collision") -> dict:
+    """Merged mesh of every link in its own frame: {link name: (vertices (V, 3), faces (F, 3))}."""
+    import trimesh
+
+    base_dir = urdf_path.parent
+    out = {}
+    for name, link in robot.link_map.items():
+        elements = link.collisions if geometry == "collision" else link.visuals
+        parts = []
+        for e, element in enumerate(elements):
+            mesh = _geometry_mesh(element.geometry, base_dir, f"robot.urdf link {name!r} {geometry}[{e}]")
+            origin = element.origin if element.origin is not None else np.eye(4)
+            mesh.apply_transform(origin)
+            parts.append(mesh)
+        if parts:
+            merged = trimesh.util.concatenate(parts)
+            out[name] = (np.asarray(merged.vertices, float), np.asarray(merged.faces, np.int64))
+    return out
+
+
+def tool_mesh(tool: ToolSpec, base_dir: Path):
+    """Vertices (V, 3) and faces (F, 3) of a tool in its link's frame."""
+    import trimesh
+
+    where = f"robot.tools {tool.name!r}"
+    if tool.shape == "box":
+        if len(tool.size) != 3 or min(tool.size) <= 0:
+            raise CellError(f"{where}: box needs size = [x, y, z] > 0 m")
+        mesh = trimesh.creation.box(extents=tool.size)
+    elif tool.shape == "cylinder":
+        if tool.radius <= 0 or tool.length <= 0:
+            raise CellError(f"{where}: cylinder needs radius > 0 and length > 0 (m)")
+        mesh = trimesh.creation.cylinder(radius=tool.radius, height=tool.length, sections=24)
+    elif tool.shape == "mesh":
+        path = resolve_uri(tool.file, base_dir)
+        if not path.is_file():
+            raise CellError(f"{where}: mesh file {path} not found; fix 'file' (relative to the cell file)")
+        try:
+            mesh = trimesh.load(str(path), force="mesh", process=False)
+        except Exception as exc:
+            raise CellError(f"{where}: mesh {path} could not be read ({exc})") from None
+        mesh.apply_scale(tool.scale)
+    else:
+        raise CellError(f"{where}: shape = {tool.shape!r}; use 'box', 'cylinder' or 'mesh'")
+    mesh.apply_transform(pose_matrix(tool.position, tool.rpy))
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+
+
+def check_waypoints(robot, spec: RobotSpec) -> list:
+    """Joint names in waypoint order, after checking counts and limits (CellError otherwise)."""
+    names = list(spec.joints) if spec.joints else list(robot.actuated_joint_names)
+    unknown = [n for n in names if n not in robot.actuated_joint_names]
+    if unknown:
+        raise CellError(f"robot.joints: {unknown} are not movable joints of the URDF; its joints are {robot.actuated_joint_names}")
+    if len(spec.waypoints) < 1:
+        raise CellError("robot.waypoints: give at least one waypoint (time, joints_deg)")
+    for w, q in enumerate(spec.waypoints):
+        label = spec.labels[w] if w < len(spec.labels) and spec.labels[w] else f"#{w + 1}"
+        if len(q) != len(names):
+            raise CellError(f"robot.waypoints[{w}] ({label}): {len(q)} joint values, the robot has {len(names)} ({names}); give one value per joint")
+        for name, value in zip(names, q):
+            limit = robot.joint_map[name].limit
+            if robot.joint_map[name].type == "continuous" or limit is None or limit.lower is None:
+                continue
+            if not (limit.lower - 1e-9 <= value <= limit.upper + 1e-9):
+                raise CellError(f"robot.waypoints[{w}] ({label}): {name} = {np.degrees(value):.2f}° is outside its limits "
+                                f"[{np.degrees(limit.lower):.2f}°, {np.degrees(limit.upper):.2f}°]; move the waypoint inside them")
+    times = np.asarray(spec.waypoint_times, float)
+    if np.any(np.diff(times) <= 0):
+        raise CellError(f"robot.waypoints: times {times.tolist()} must strictly increase")
+    return names
+
+
+def cycle_times(spec: RobotSpec) -> np.ndarray:
+    """Sample times (T,) s: T = round(period / step) steps spread evenly over the cycle."""
+    if spec.step <= 0:
+        raise CellError(f"robot.step = {spec.step}: the sampling step must be > 0 s")
+    if spec.period <= 0:
+        raise CellError(f"robot.period = {spec.period}: the cycle must last > 0 s")
+    n = max(1, int(round(spec.period / spec.step)))
+    t0 = float(spec.waypoint_times[0]) if len(spec.waypoint_times) else 0.0
+    return t0 + np.arange(n) * (spec.period / n)
+
+
+def interpolate(spec: RobotSpec, times: np.ndarray) -> np.ndarray:
+    """Joint values (T, J) rad at ``times``: smoothstep moves between waypoints, wrapping."""
+    tw = np.asarray(spec.waypoint_times, float)
+    q = np.asarray(spec.waypoints, float)
+    if len(tw) == 1:
+        return np.repeat(q, len(times), axis=0)
+    t_last, t0 = tw[-1], tw[0]
+    wrap = spec.period - (t_last - t0)
+    if wrap < -1e-9:
+        raise CellError(f"robot.period = {spec.period} s is shorter than the waypoints' span ({t_last - t0} s); make it longer")
+    if wrap <= 1e-9 and not np.allclose(q[-1], q[0]):
+        raise CellError("robot.period equals the last waypoint time but the last waypoint differs from the first: "
+                        "the robot would jump; lengthen the period so it can move back")
+    knots_t = np.append(tw, t0 + spec.period)
+    knots_q = np.vstack([q, q[:1]])
+    local = t0 + np.mod(np.asarray(times, float) - t0, spec.period)
+    seg = np.clip(np.searchsorted(knots_t, local, side="right") - 1, 0, len(knots_t) - 2)
+    span = knots_t[seg + 1] - knots_t[seg]
+    tau = np.where(span > 0, (local - knots_t[seg]) / np.where(span > 0, span, 1.0), 1.0)
+    s = tau * tau * (3.0 - 2.0 * tau)
+    return knots_q[seg] + s[:, None] * (knots_q[seg + 1] - knots_q[seg])
+
+
+def link_transforms(robot, names: list, configs: np.ndarray, links) -> dict:
+    """World-free FK: {link: (T, 4, 4)} transforms from the robot's base link."""
+    out = {link: np.empty((len(configs), 4, 4)) for link in links}
+    index = [robot.actuated_joint_names.index(n) for n in names]
+    for t, q in enumerate(configs):
+        cfg = np.zeros(robot.num_actuated_joints)
+        cfg[index] = q
+        robot.update_cfg(cfg)
+        for link in links:
+            out[link][t] = robot.get_transform(frame_to=link, frame_from=robot.base_link)
+    return out
+
+
+def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path) -> tuple:
+    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``."""
+    urdf_path = resolve_uri(spec.urdf, cell_dir)
+    robot = load_urdf(urdf_path)
+    names = check_waypoints(robot, spec)
+    meshes = link_meshes(robot, urdf_path, spec.geometry)
+    if not meshes:
+        raise CellError(f"robot.urdf: {urdf_path} has no {spec.geometry} geometry; set robot.geometry to the other kind")
+    base_dir = cell_dir
+    tools = []
+    for tool in spec.tools:
+        if tool.link not in robot.link_map:
+            raise CellError(f"robot.tools {tool.name!r}: link {tool.link!r} is not in the URDF; links: {sorted(robot.link_map)}")
+        tools.append((tool, tool_mesh(tool, base_dir)))
+    configs = interpolate(spec, times)
+    needed = sorted(set(meshes) | {tool.link for tool, _ in tools})
+    fk = link_transforms(robot, names, configs, needed)
+    base = pose_matrix(spec.base_position, spec.base_rpy)
+    bodies = []
+    for link in sorted(meshes):
+        verts, faces = meshes[link]
+        bodies.append(HazardBody(link, apply(base @ fk[link], verts), faces))
+    for tool, (verts, faces) in tools:
+        bodies.append(HazardBody(tool.name, apply(base @ fk[tool.link], verts), faces))
+    return tuple(bodies)

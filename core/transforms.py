@@ -1,0 +1,30 @@
+"""Small rigid-transform helpers (4×4 homogeneous matrices, metres, radians)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF convention: R = Rz(yaw) · Ry(pitch) · Rx(roll), angles in radians."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def pose_matrix(position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """4×4 transform from a position (m) and roll/pitch/yaw (rad)."""
+    m = np.eye(4)
+    m[:3, :3] = rpy_matrix(*rpy)
+    m[:3, 3] = position
+    return m
+
+
+def apply(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Transform points (..., 3) by one 4×4 matrix, or by a stack (T, 4, 4) → (T, ..., 3)."""
+    if matrix.ndim == 2:
+        return points @ matrix[:3, :3].T + matrix[:3, 3]
+    return np.einsum("tij,vj->tvi", matrix[:, :3, :3], points) + matrix[:, None, :3, 3]

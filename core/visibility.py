@@ -1,0 +1,291 @@
+"""Which voxels a camera sees at each step of the cycle — two methods, one interface.
+
+- ``paper`` (the reference, Oščádal et al. 2023 sec. 3): a ray through every pixel centre is
+  walked voxel by voxel (Amanatides–Woo, vectorised over all rays); every voxel it enters
+  before an obstacle voxel (hazard at that step or static) or the far limit is visible.
+  Obstacle voxels themselves are not; the camera's own voxel never blocks.
+- ``embree`` (the fast default): a voxel is visible when its centre lies in the viewing
+  frustum and the sight line from the camera to it misses the real meshes. Sight lines
+  depend only on the camera *position* and the step, so they are traced once per
+  (position, step) with Embree — static geometry once per position, the hazard once per
+  step for all positions at once — and reused for every orientation, every greedy round
+  and every change of importance parameters.
+
+Only voxels that can carry importance are tested: the *support*, all free voxels closer
+than the largest classification radius to the hazard at that step. Results are arrays
+over support *pairs* (step, voxel), concatenated step by step.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import CameraModel, CameraPose, in_frustum, pixel_ray_directions
+from .grid import Grid
+from .importance import within_distance
+from .occupancy import Occupancy
+from .progress import report
+from .workcell import Workcell
+
+#: Sight lines stop this far (m) before the voxel centre, so a surface through the centre
+#: itself does not hide its own voxel.
+END_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True, eq=False)
+class Support:
+    """Voxels worth watching: ``voxels[offsets[t]:offsets[t+1]]`` are the flat indices at step t."""
+
+    offsets: np.ndarray
+    voxels: np.ndarray
+    union: np.ndarray          # sorted unique flat indices over all steps
+    pair_union: np.ndarray     # index into ``union`` of each pair
+    radius: float
+
+    @property
+    def steps(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def pairs(self) -> int:
+        return int(self.offsets[-1])
+
+    def step_slice(self, t: int) -> slice:
+        return slice(int(self.offsets[t]), int(self.offsets[t + 1]))
+
+    def gather(self, fields: np.ndarray) -> np.ndarray:
+        """Values of a (T, nx, ny, nz) field at every pair: (S,)."""
+        flat = fields.reshape(fields.shape[0], -1)
+        steps = np.repeat(np.arange(self.steps), np.diff(self.offsets))
+        return flat[steps, self.voxels]
+
+
+def build_support(grid: Grid, occupancy: Occupancy, radius: float) -> Support:
+    """Free voxels closer than ``radius`` (m) to the hazard, per step."""
+    near = within_distance(occupancy.occupied, radius, grid.voxel_size)
+    near &= ~occupancy.occupied
+    near &= ~occupancy.static_occupied[None]
+    flat = near.reshape(near.shape[0], -1)
+    per_step = [np.nonzero(flat[t])[0] for t in range(flat.shape[0])]
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p in per_step])]).astype(np.int64)
+    voxels = np.concatenate(per_step).astype(np.int64) if per_step else np.zeros(0, np.int64)
+    union, inverse = np.unique(voxels, return_inverse=True)
+    return Support(offsets, voxels, union, inverse.astype(np.int64), float(radius))
+
+
+def _thread_count(threads: int) -> int:
+    return threads if threads and threads > 0 else max(1, os.cpu_count() or 1)
+
+
+class EmbreeGeometry:
+    """Embree scenes: one for the static meshes, one per step for all hazard bodies."""
+
+    def __init__(self, cell: Workcell):
+        self.cell = cell
+        self.static = self._scene([(m.vertices, m.faces) for m in cell.static])
+
+    @staticmethod
+    def _scene(parts):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        if not parts:
+            return None
+        verts = np.ascontiguousarray(np.concatenate([np.asarray(v, float) for v, _ in parts]), dtype=np.float32)
+        offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+        faces = np.ascontiguousarray(np.concatenate([np.asarray(f) + o for (_, f), o in zip(parts, offsets)]), dtype=np.int32)
+        scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(scene, verts, faces)
+        return scene
+
+    def hazard_scene(self, t: int):
+        return self._scene([(b.vertices[t], b.faces) for b in self.cell.hazards])
+
+
+def occluded(scene, origins: np.ndarray, targets: np.ndarray, threads: int = 1) -> np.ndarray:
+    """Bool (n,): the segment origin→target is blocked by ``scene`` (None: nothing blocks)."""
+    n = len(targets)
+    if scene is None or n == 0:
+        return np.zeros(n, bool)
+    d = targets - origins
+    dist = np.linalg.norm(d, axis=1)
+    dirs = np.ascontiguousarray(d / np.maximum(dist, 1e-12)[:, None], dtype=np.float32)
+    orig = np.ascontiguousarray(np.broadcast_to(origins, targets.shape), dtype=np.float32)
+    tfar = np.ascontiguousarray(np.maximum(dist - END_TOLERANCE, 0.0), dtype=np.float32)
+    chunks = np.array_split(np.arange(n), max(1, min(threads, n // 20000 + 1)))
+    if len(chunks) == 1:
+        return scene.run(orig, dirs, dists=tfar, query="OCCLUDED") != -1
+
+    def run(ix):
+        return scene.run(np.ascontiguousarray(orig[ix]), np.ascontiguousarray(dirs[ix]),
+                         dists=np.ascontiguousarray(tfar[ix]), query="OCCLUDED") != -1
+
+    with ThreadPoolExecutor(len(chunks)) as pool:
+        return np.concatenate(list(pool.map(run, chunks)))
+
+
+@dataclass(frozen=True, eq=False)
+class OcclusionTable:
+    """Per candidate position, which support pairs have a clear sight line (packed bits).
+
+    ``bits[t]`` is (C, ceil(S_t / 8)) uint8 for step t. Depth beyond ``far`` counts as blocked.
+    """
+
+    positions: np.ndarray
+    bits: tuple
+    far: float
+
+    def step_mask(self, t: int, count: int, rows=None) -> np.ndarray:
+        b = self.bits[t] if rows is None else self.bits[t][rows]
+        return np.unpackbits(b, axis=1, count=count).astype(bool)
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(b.nbytes for b in self.bits))
+
+
+def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, threads: int = 0,
+                    progress=None, geometry: EmbreeGeometry | None = None) -> OcclusionTable:
+    """Trace every sight line (position → support voxel centre) once per step."""
+    threads = _thread_count(threads)
+    geometry = geometry or EmbreeGeometry(cell)
+    grid = cell.grid
+    positions = np.asarray(positions, float).reshape(-1, 3)
+    centers_u = grid.centers_of(support.union)
+    far = cell.camera.far
+    n_pos = len(positions)
+    total = n_pos + support.steps
+    # Static sight lines: one pass per position, over the union of support voxels.
+    clear_u = np.zeros((n_pos, len(support.union)), bool)
+    for c in range(n_pos):
+        dist = np.linalg.norm(centers_u - positions[c], axis=1)
+        reach = dist <= far
+        blocked = occluded(geometry.static, positions[c], centers_u[reach], threads)
+        clear_u[c, np.nonzero(reach)[0][~blocked]] = True
+        if c % 16 == 0:
+            report(progress, "sight lines", c, total)
+    bits = []
+    for t in range(support.steps):
+        report(progress, "sight lines", n_pos + t, total)
+        sl = support.step_slice(t)
+        pu = support.pair_union[sl]
+        clear = clear_u[:, pu]                              # (C, S_t)
+        cand, pair = np.nonzero(clear)
+        if len(cand):
+            scene = geometry.hazard_scene(t)
+            targets = centers_u[pu[pair]]
+            blocked = occluded(scene, positions[cand], targets, threads)
+            clear[cand[blocked], pair[blocked]] = False
+        bits.append(np.packbits(clear, axis=1))
+    report(progress, "sight lines", total, total)
+    return OcclusionTable(positions, tuple(bits), far)
+
+
+def frustum_masks(model: CameraModel, poses, points: np.ndarray) -> np.ndarray:
+    """Bool (P, n): which points each pose has inside its frustum."""
+    return np.stack([in_frustum(model, pose, points) for pose in poses]) if len(poses) else np.zeros((0, len(points)), bool)
+
+
+def seen_embree(cell: Workcell, support: Support, table: OcclusionTable, rows, poses) -> np.ndarray:
+    """Bool (P, S): support pairs each pose sees; ``rows`` index the table's positions."""
+    centers_u = cell.grid.centers_of(support.union)
+    frus = frustum_masks(cell.camera, poses, centers_u)
+    out = np.zeros((len(poses), support.pairs), bool)
+    rows = np.asarray(rows)
+    for t in range(support.steps):
+        sl = support.step_slice(t)
+        count = sl.stop - sl.start
+        if count == 0:
+            continue
+        out[:, sl] = table.step_mask(t, count, rows) & frus[:, support.pair_union[sl]]
+    return out
+
+
+def paper_visible_voxels(grid: Grid, blocked: np.ndarray, model: CameraModel, pose: CameraPose) -> np.ndarray:
+    """Bool (nx, ny, nz): voxels some pixel ray of ``pose`` passes through before an obstacle.
+
+    Exact grid traversal (Amanatides & Woo 1987) of one ray per pixel centre, vectorised:
+    all rays advance one voxel per iteration. Depth limits apply along the optical axis.
+    """
+    shape = np.asarray(grid.shape)
+    size = grid.voxel_size
+    lo = grid.origin_array
+    hi = lo + shape * size
+    origin = np.asarray(pose.position, float)
+    dirs = pixel_ray_directions(model, pose)          # point = origin + s * dir, depth = s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(dirs != 0, 1.0 / dirs, np.inf)
+        t1 = (lo - origin) * inv
+        t2 = (hi - origin) * inv
+    t1 = np.where(np.isnan(t1), -np.inf, t1)
+    t2 = np.where(np.isnan(t2), np.inf, t2)
+    s_start = np.maximum(np.max(np.minimum(t1, t2), axis=1), 0.0)
+    s_end = np.minimum(np.min(np.maximum(t1, t2), axis=1), model.far)
+    live = s_start < s_end
+    dirs, inv, s_start, s_end = dirs[live], inv[live], s_start[live], s_end[live]
+    visible = np.zeros(grid.size, bool)
+    if len(dirs) == 0:
+        return visible.reshape(grid.shape)
+    entry = origin + dirs * s_start[:, None]
+    cell = np.clip(np.floor((entry - lo) / size).astype(np.int64), 0, shape - 1)
+    step = np.sign(dirs).astype(np.int64)
+    boundary = lo + (cell + (step > 0)) * size
+    big = 1e30   # finite stand-in for "never crosses this axis" keeps 0 * big == 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        t_max = np.where(step != 0, (boundary - origin) * inv, big)
+        t_delta = np.where(step != 0, size * np.abs(inv), big)
+    cam_idx = np.floor((origin - lo) / size).astype(np.int64)
+    cam_flat = int(np.ravel_multi_index(cam_idx, grid.shape)) if np.all((cam_idx >= 0) & (cam_idx < shape)) else -1
+    blocked_flat = blocked.reshape(-1)
+    strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1], np.int64)
+    # Column-wise state: per-axis contiguous arrays are much faster than (n, 3) rows.
+    ix, iy, iz = (np.ascontiguousarray(cell[:, a]) for a in range(3))
+    tx, ty, tz = (np.ascontiguousarray(t_max[:, a]) for a in range(3))
+    dx, dy, dz = (np.ascontiguousarray(t_delta[:, a]) for a in range(3))
+    sx, sy, sz = (np.ascontiguousarray(step[:, a]) for a in range(3))
+    flat = ix * strides[0] + iy * strides[1] + iz
+    nx, ny, nz = (int(n) for n in shape)
+    while len(flat):
+        hit = blocked_flat[flat]
+        if cam_flat >= 0:
+            hit &= flat != cam_flat
+        s_out = np.minimum(np.minimum(tx, ty), tz)
+        seen = ~hit & (s_out >= model.near)
+        visible[flat[seen]] = True
+        ax = (tx <= ty) & (tx <= tz)
+        ay = ~ax & (ty <= tz)
+        az = ~ax & ~ay
+        mx, my, mz = sx * ax, sy * ay, sz * az
+        ix += mx
+        iy += my
+        iz += mz
+        flat += mx * strides[0] + my * strides[1] + mz
+        tx += dx * ax
+        ty += dy * ay
+        tz += dz * az
+        keep = (~hit & (s_out < s_end) & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz))
+        if not keep.all():
+            ix, iy, iz, tx, ty, tz = ix[keep], iy[keep], iz[keep], tx[keep], ty[keep], tz[keep]
+            dx, dy, dz, sx, sy, sz = dx[keep], dy[keep], dz[keep], sx[keep], sy[keep], sz[keep]
+            flat, s_end = flat[keep], s_end[keep]
+    return visible.reshape(grid.shape)
+
+
+def seen_paper(cell: Workcell, occupancy: Occupancy, support: Support, poses, progress=None) -> np.ndarray:
+    """Bool (P, S): support pairs each pose sees, by per-pixel voxel traversal."""
+    out = np.zeros((len(poses), support.pairs), bool)
+    total = len(poses) * support.steps
+    for t in range(support.steps):
+        blocked = occupancy.occupied[t] | occupancy.static_occupied
+        sl = support.step_slice(t)
+        vox = support.voxels[sl]
+        for p, pose in enumerate(poses):
+            report(progress, "paper visibility", t * len(poses) + p, total)
+            vis = paper_visible_voxels(cell.grid, blocked, cell.camera, pose).reshape(-1)
+            out[p, sl] = vis[vox]
+    report(progress, "paper visibility", total, total)
+    return out

@@ -1,0 +1,181 @@
+"""The Workcell: everything the planner needs, independent of where it came from.
+
+Both front ends build one: :mod:`core.cellfile` from a ``cell.toml`` and the Blender add-on
+from baked per-frame meshes. All lengths are metres, times seconds, world Z up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import CameraModel, PRESETS
+from .errors import CellError
+from .grid import Grid
+
+
+@dataclass(frozen=True, eq=False)
+class TriMesh:
+    """A static triangle mesh in world coordinates: vertices (V, 3) m, faces (F, 3) int."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class HazardBody:
+    """Something that moves through the cycle (a robot link, a tool, a moving fixture).
+
+    ``vertices`` (T, V, 3) are world positions at each step; ``faces`` (F, 3) are shared by all
+    steps, so a point given in barycentric coordinates of a face is the same material point
+    at every step — that is what makes per-voxel velocities well defined.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return int(self.vertices.shape[0])
+
+
+@dataclass(frozen=True)
+class MountVolume:
+    """A box (world, m) where cameras may be mounted; candidates lie on a grid of ``spacing``."""
+
+    name: str
+    min: tuple
+    max: tuple
+    spacing: float = 0.05
+
+
+@dataclass(frozen=True)
+class AccessPlane:
+    """Where the worker enters: a plane through ``point`` with ``normal``; weight 0 beyond ``l_max``."""
+
+    name: str
+    point: tuple
+    normal: tuple
+    l_max: float
+
+
+@dataclass(frozen=True)
+class WorkerZone:
+    """A box (a point when min == max) where the worker often stands; weight 0 beyond ``l_max``."""
+
+    name: str
+    min: tuple
+    max: tuple
+    l_max: float
+
+
+@dataclass(frozen=True)
+class ClassificationTerm:
+    """An additional classification function from the registry, with its weight and parameters."""
+
+    name: str
+    weight: float = 1.0
+    params: tuple = ()   # sorted (key, value) pairs so the dataclass stays hashable
+
+    @property
+    def param_dict(self) -> dict:
+        return dict(self.params)
+
+
+@dataclass(frozen=True)
+class ImportanceParams:
+    """Parameters of eqs. 1–5 (Oščádal et al. 2023): thresholds in m, weights unitless."""
+
+    l_d: float = 0.2
+    l_v: float = 0.4
+    w_d: float = 1.0
+    w_v: float = 1.0
+    extra: tuple = ()   # ClassificationTerm
+
+
+VISIBILITY_METHODS = ("embree", "paper")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Greedy planner settings. ``target_coverage`` is a fraction 0..1."""
+
+    max_cameras: int = 3
+    target_coverage: float = 0.999
+    visibility: str = "embree"
+    candidate_spacing: float = 0.05
+    memory_limit_gb: float = 8.0
+    threads: int = 0          # 0: one per CPU core
+
+
+@dataclass(frozen=True, eq=False)
+class Workcell:
+    """A collaborative work cell sampled at ``times`` (T,) s over one cycle of ``period`` s."""
+
+    name: str
+    grid: Grid
+    times: np.ndarray
+    period: float
+    hazards: tuple
+    static: tuple = ()
+    mount_volumes: tuple = ()
+    access_planes: tuple = ()
+    worker_zones: tuple = ()
+    camera: CameraModel = PRESETS["d435-depth"]
+    importance: ImportanceParams = ImportanceParams()
+    planner: PlannerSettings = PlannerSettings()
+    source: str = ""
+    notes: tuple = field(default=())   # warnings met while building the cell, shown to the user
+
+    @property
+    def steps(self) -> int:
+        return int(len(self.times))
+
+    @property
+    def dt(self) -> float:
+        return self.period / self.steps
+
+
+def validate_workcell(cell: Workcell) -> Workcell:
+    """Check the invariants every front end relies on; raise :class:`CellError` otherwise."""
+    t = cell.steps
+    if t < 1:
+        raise CellError("the work cycle has no steps; give a period and a step (> 0)")
+    if not cell.hazards:
+        raise CellError("the cell has no hazard (robot or moving object); add a robot or mark an object as a hazard")
+    for body in cell.hazards:
+        if body.vertices.ndim != 3 or body.vertices.shape[0] != t or body.vertices.shape[2] != 3:
+            raise CellError(f"hazard {body.name!r}: vertices must be (T={t}, V, 3), got {body.vertices.shape}")
+        if body.faces.ndim != 2 or body.faces.shape[1] != 3 or len(body.faces) == 0:
+            raise CellError(f"hazard {body.name!r}: needs at least one triangle")
+    if not cell.mount_volumes:
+        raise CellError("the cell has no mount volume; add at least one box where cameras may be mounted")
+    for plane in cell.access_planes:
+        if plane.l_max <= 0:
+            raise CellError(f"access plane {plane.name!r}: l_max = {plane.l_max} must be > 0 m")
+        if np.linalg.norm(plane.normal) < 1e-12:
+            raise CellError(f"access plane {plane.name!r}: normal is zero; give a direction")
+    for zone in cell.worker_zones:
+        if zone.l_max <= 0:
+            raise CellError(f"worker zone {zone.name!r}: l_max = {zone.l_max} must be > 0 m")
+    p = cell.planner
+    if p.visibility not in VISIBILITY_METHODS:
+        raise CellError(f"visibility = {p.visibility!r}: use one of {list(VISIBILITY_METHODS)}")
+    if p.max_cameras < 1:
+        raise CellError(f"max_cameras = {p.max_cameras}: must be at least 1")
+    if not 0.0 < p.target_coverage <= 1.0:
+        raise CellError(f"target_coverage = {p.target_coverage}: must be a fraction in (0, 1]")
+    imp = cell.importance
+    if imp.l_d <= 0 or imp.l_v <= 0:
+        raise CellError(f"importance: l_d = {imp.l_d}, l_v = {imp.l_v} must both be > 0 m")
+    return cell
+
+
+def hazard_velocities(vertices: np.ndarray, dt: float) -> np.ndarray:
+    """Central finite differences (m/s) over a cycle that wraps around: (T, V, 3)."""
+    if vertices.shape[0] < 2:
+        return np.zeros_like(vertices)
+    return (np.roll(vertices, -1, axis=0) - np.roll(vertices, 1, axis=0)) / (2.0 * dt)

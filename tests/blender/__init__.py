@@ -1,0 +1,1 @@
+"""Tests that need Blender (a package, so its conftest does not shadow tests/conftest.py as module `conftest`)."""

@@ -1,0 +1,179 @@
+"""Tier 1 of the Blender tests: Blender as a Python module (``bpy`` from PyPI).
+
+Run with ``.venv-bpy/bin/python -m pytest tests/blender`` (``make -f mk/blender.mk test-blender``).
+Where ``bpy`` cannot be imported, each test module of this directory is reported as skipped
+without being imported (test modules may ``import bpy`` at the top), so ``pytest`` run with the
+core's interpreter stays green (exit 0, "N skipped").
+
+Blender reads and writes its user configuration (preferences, installed extensions, their wheels)
+under ``$HOME/.config/blender/<version>``.  Before ``bpy`` is imported, ``HOME`` (and ``XDG_*``)
+point to a fresh temporary folder that is removed when the interpreter exits (set
+``CAMPLACE_KEEP_BPY_HOME=1`` to keep it); the user's own Blender setup is never touched.
+"""
+
+from __future__ import annotations
+
+import atexit
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import tomllib
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+DIST = REPO / "dist"
+MANIFEST = REPO / "blender_manifest.toml"
+WHEELS_LOCK = REPO / "scripts" / "wheels.lock.json"
+ADDON_REPO = "user_default"
+
+
+def _isolate_home() -> str:
+    home = tempfile.mkdtemp(prefix="camplace-bpy-home-")
+    if not os.environ.get("CAMPLACE_KEEP_BPY_HOME"):
+        # Registered before bpy is imported, so it runs after bpy's own exit handlers.
+        atexit.register(shutil.rmtree, home, ignore_errors=True)
+    os.environ["HOME"] = home
+    os.environ["XDG_CONFIG_HOME"] = os.path.join(home, ".config")
+    os.environ["XDG_CACHE_HOME"] = os.path.join(home, ".cache")
+    os.environ["XDG_DATA_HOME"] = os.path.join(home, ".local", "share")
+    for var in [v for v in os.environ if v.startswith("BLENDER_USER_")]:
+        del os.environ[var]
+    return home
+
+
+def _import_bpy():
+    if importlib.util.find_spec("bpy") is None:
+        return None, None, "bpy is not installed in this interpreter"
+    if "bpy" in sys.modules:
+        raise RuntimeError("bpy was imported before tests/blender/conftest.py could isolate HOME")
+    home = _isolate_home()
+    try:
+        import bpy
+    except Exception as ex:  # a bpy wheel that cannot load (missing system libraries, ...)
+        return None, None, f"import bpy failed: {ex!r}"
+    config = os.path.realpath(bpy.utils.user_resource("CONFIG"))
+    if not config.startswith(os.path.realpath(home) + os.sep):
+        raise RuntimeError(f"Blender's config folder {config} is outside the temporary HOME {home}")
+    return bpy, home, ""
+
+
+bpy, BPY_HOME, _SKIP_REASON = _import_bpy()
+
+if bpy is None:
+
+    class _SkipWithoutBpy(pytest.Item):
+        def runtest(self):
+            pytest.skip(f"{_SKIP_REASON}; run `make -f mk/blender.mk test-blender`")
+
+        def reportinfo(self):
+            return self.path, None, f"{self.path.name}: needs bpy"
+
+    class _ModuleWithoutBpy(pytest.File):
+        """A test module of this directory, not imported: one skipped item stands for it."""
+
+        def collect(self):
+            yield _SkipWithoutBpy.from_parent(self, name="needs_bpy")
+
+    def pytest_pycollect_makemodule(module_path, parent):
+        return _ModuleWithoutBpy.from_parent(parent, path=module_path)
+
+
+def manifest() -> dict:
+    return tomllib.loads(MANIFEST.read_text())
+
+
+def addon_module() -> str:
+    return f"bl_ext.{ADDON_REPO}.{manifest()['id']}"
+
+
+def blender_ext_cli() -> Path:
+    """Blender's extension command line tool, as shipped in the bpy wheel."""
+    path = Path(bpy.utils.system_resource("SCRIPTS")) / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+    assert path.is_file(), path
+    return path
+
+
+def _sources() -> list[Path]:
+    files = [REPO / "__init__.py", MANIFEST]
+    for package in ("camplace_addon", "core"):
+        files += [p for p in (REPO / package).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    files += [REPO / w for w in manifest().get("wheels", [])]
+    return files
+
+
+def ensure_built_zip(platform: str) -> Path:
+    """dist/<id>-<version>-<platform>.zip, rebuilt as `make extension` does when missing or stale."""
+    m = manifest()
+    zip_path = DIST / f"{m['id']}-{m['version']}-{platform.replace('-', '_')}.zip"
+    if zip_path.exists() and zip_path.stat().st_mtime >= max(p.stat().st_mtime for p in _sources() if p.exists()):
+        return zip_path
+    run = dict(check=True, cwd=REPO, capture_output=True, text=True)
+    try:
+        if subprocess.run([sys.executable, "scripts/fetch_wheels.py", "--check"], cwd=REPO).returncode:
+            subprocess.run([sys.executable, "scripts/fetch_wheels.py"], **run)
+        DIST.mkdir(exist_ok=True)
+        subprocess.run([sys.executable, str(blender_ext_cli()), "build", "--source-dir", str(REPO),
+                        "--output-dir", str(DIST), "--split-platforms"], **run)
+        subprocess.run([sys.executable, str(blender_ext_cli()), "validate", str(zip_path)], **run)
+    except subprocess.CalledProcessError as ex:
+        pytest.fail(f"building the extension failed: {ex.cmd}\n{ex.stdout}\n{ex.stderr}")
+    return zip_path
+
+
+def locked_wheels(platform: str, python: str) -> dict[str, str]:
+    """{distribution dir name prefix: version} of the wheels bundled for one target."""
+    lock = json.loads(WHEELS_LOCK.read_text())
+    out = {}
+    for name, info in lock["wheels"].items():
+        if f"{platform}/{python}" in info["targets"]:
+            dist, version = name.split("-")[:2]
+            out[dist] = version
+    return out
+
+
+if bpy is not None:
+
+    @pytest.fixture(scope="session")
+    def bpy_home() -> str:
+        """The temporary HOME of this test session."""
+        return BPY_HOME
+
+    @pytest.fixture(scope="session")
+    def extension_zip() -> Path:
+        """The linux-x64 zip from dist/ (built if missing or older than its sources)."""
+        return ensure_built_zip("linux-x64")
+
+    @pytest.fixture(scope="session")
+    def installed_extension(extension_zip: Path) -> str:
+        """Install and enable the zip as a user would; return the add-on module name.
+
+        The preferences are saved, so a fresh Blender process (same HOME) finds it enabled.
+        """
+        import addon_utils
+
+        module = addon_module()
+        result = bpy.ops.extensions.package_install_files(
+            filepath=str(extension_zip), repo=ADDON_REPO, enable_on_install=True
+        )
+        assert result == {"FINISHED"}, result
+        assert addon_utils.check(module) == (True, True)
+        assert bpy.ops.wm.save_userpref() == {"FINISHED"}
+        return module
+
+    @pytest.fixture(scope="session")
+    def bundled_wheels() -> dict[str, str]:
+        """{distribution: version} that the linux-x64 zip bundles for this Python."""
+        return locked_wheels("linux-x64", "{}.{}".format(*sys.version_info[:2]))
+
+    @pytest.fixture(autouse=True)
+    def fresh_file():
+        """Every test starts and ends with the factory startup file."""
+        bpy.ops.wm.read_homefile(app_template="")
+        yield
+        bpy.ops.wm.read_homefile(app_template="")

@@ -1,0 +1,118 @@
+"""Eqs. 1, 2, 3 and 5 of Oščádal et al. 2023 against values computed by hand."""
+
+import math
+
+import numpy as np
+import pytest
+
+from core.grid import Grid
+from core.importance import (access_weight, builtin_registry, compute_importance, position_classification,
+                             register, ClassificationFunction, velocity_classification)
+from core.occupancy import Occupancy, compute_occupancy
+from core.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
+
+from conftest import box_body, make_cell
+
+
+def one_voxel(shape=(9, 9, 9), at=(4, 4, 4)):
+    occ = np.zeros((1,) + shape, bool)
+    occ[(0,) + at] = True
+    return occ
+
+
+def test_eq1_position_single_obstacle_voxel():
+    k = position_classification(one_voxel(), l_d=0.2, voxel_size=0.05)[0]
+    # Face neighbour at 0.05 m: 0.2 - 0.05; diagonal at sqrt(2)*0.05; 0.2 m away: excluded (>= L).
+    assert k[5, 4, 4] == pytest.approx(0.15)
+    assert k[5, 5, 4] == pytest.approx(0.2 - math.sqrt(2) * 0.05)
+    assert k[5, 5, 5] == pytest.approx(0.2 - math.sqrt(3) * 0.05)
+    assert k[8, 4, 4] == 0.0 and k[4, 4, 0] == 0.0
+    assert k[7, 4, 4] == pytest.approx(0.05)
+
+
+def test_eq1_sums_over_obstacle_voxels():
+    occ = one_voxel()
+    occ[0, 6, 4, 4] = True
+    k = position_classification(occ, 0.2, 0.05)[0]
+    assert k[5, 4, 4] == pytest.approx(2 * 0.15)           # 0.05 m from both
+    assert k[3, 4, 4] == pytest.approx(0.15 + 0.05)        # 0.05 and 0.15 m
+
+
+def test_eq2_velocity_direction_and_magnitude():
+    vel = np.zeros((1, 9, 9, 9, 3))
+    vel[0, 4, 4, 4] = (2.0, 0.0, 0.0)                      # 2 m/s along +x
+    k = velocity_classification(one_voxel(), vel, l_v=0.4, voxel_size=0.1)[0]
+    # Ahead (cos = 1): |v|/2 * 2 * (0.4 - 0.1) = 0.6; behind (cos = -1): 0; beside (cos = 0): 1 * 0.3.
+    assert k[5, 4, 4] == pytest.approx(0.6)
+    assert k[3, 4, 4] == pytest.approx(0.0, abs=1e-12)
+    assert k[4, 5, 4] == pytest.approx(0.3)
+    # 45° ahead at sqrt(2)*0.1 m: 1 * (1 + cos45) * (0.4 - 0.1414)
+    assert k[5, 5, 4] == pytest.approx((1 + math.sqrt(0.5)) * (0.4 - math.sqrt(2) * 0.1))
+    assert k[8, 4, 4] == 0.0                               # 0.4 m: outside L^v
+
+
+def test_eq3_access_plane_weight():
+    grid = Grid.from_bounds((0, 0, 0), (1, 0.1, 0.1), 0.1)
+    plane = AccessPlane("front", (0, 0, 0), (1, 0, 0), 0.5)
+    fw = access_weight(grid, [plane])[:, 0, 0]
+    # voxel centres at x = 0.05, 0.15, ...: (0.5 - x) / 0.5, 0 beyond 0.5 m
+    expected = np.clip((0.5 - (np.arange(10) * 0.1 + 0.05)) / 0.5, 0, None)
+    np.testing.assert_allclose(fw, expected)
+    assert np.all(access_weight(grid) == 1.0)              # no planes, no zones: f^w = 1
+    two = access_weight(grid, [plane, AccessPlane("back", (1, 0, 0), (-1, 0, 0), 0.5)])[:, 0, 0]
+    np.testing.assert_allclose(two, expected + expected[::-1])   # eq. 3 sums over planes
+
+
+def test_worker_zone_weight_is_distance_to_box():
+    grid = Grid.from_bounds((0, 0, 0), (1, 0.1, 0.1), 0.1)
+    zone = WorkerZone("bench", (0.0, 0.0, 0.0), (0.2, 0.1, 0.1), 0.4)
+    fw = access_weight(grid, zones=[zone])[:, 0, 0]
+    assert fw[0] == fw[1] == 1.0                           # inside the box
+    assert fw[2] == pytest.approx((0.4 - 0.05) / 0.4)      # centre 0.25: 0.05 m outside
+    assert fw[6] == 0.0
+
+
+def test_eq5_weighted_sum_scaled_by_access_weight():
+    grid = Grid.from_bounds((0, 0, 0), (0.9, 0.9, 0.9), 0.1)
+    # A static cube exactly filling voxel (4, 4, 4).
+    hazard = box_body("cube", (0.45, 0.45, 0.45), (0.06, 0.06, 0.06))
+    plane = AccessPlane("p", (0.0, 0.45, 0.45), (1, 0, 0), 1.0)
+    params = ImportanceParams(l_d=0.25, l_v=0.4, w_d=2.0, w_v=1.0)
+    cell = make_cell([hazard], grid=grid, access_planes=(plane,), importance=params)
+    occ = compute_occupancy(cell)
+    assert occ.occupied.sum() == 1 and occ.occupied[0, 4, 4, 4]
+    k = compute_importance(cell, occ).importance[0]
+    # Static hazard: k^v = 0. At (5, 4, 4): d = 0.1 → k^d = 0.15; f^w = (1 - 0.55) / 1.
+    assert k[5, 4, 4] == pytest.approx(0.45 * 2.0 * 0.15, rel=1e-5)
+    assert k[4, 4, 4] == 0.0                               # occupied voxels carry no importance
+
+
+def test_registry_adds_a_weighted_function():
+    grid = Grid.from_bounds((0, 0, 0), (0.5, 0.5, 0.5), 0.1)
+    cell = make_cell([box_body("c", (0.25, 0.25, 0.25), (0.05, 0.05, 0.05))], grid=grid,
+                     importance=ImportanceParams(w_d=0.0, w_v=0.0, extra=(ClassificationTerm("heat", 3.0, (("value", 2.0),)),)))
+    heat = ClassificationFunction("heat", lambda inp, p: np.full(inp.occupancy.occupied.shape, p["value"]), lambda p: 0.3)
+    registry = register(builtin_registry(), heat)
+    assert "heat" not in builtin_registry()                 # the default registry is untouched
+    k = compute_importance(cell, compute_occupancy(cell), registry).importance[0]
+    assert k[0, 0, 0] == pytest.approx(6.0) and k[2, 2, 2] == 0.0
+
+
+def test_moving_voxel_velocity_from_motion():
+    grid = Grid.from_bounds((0, 0, 0), (1.0, 0.2, 0.2), 0.1)
+    steps = 4
+    motion = [(0.1 * t, 0, 0) for t in range(steps)]
+    # Moves +x 0.1 m per step; the wrap step jumps back, so only interior steps have clean velocity.
+    cell = make_cell([box_body("b", (0.25, 0.15, 0.15), (0.06, 0.06, 0.06), steps, motion)], grid=grid, steps=steps, period=4.0)
+    occ = compute_occupancy(cell)
+    v = occ.velocity[1][occ.occupied[1]]
+    np.testing.assert_allclose(v, [[0.1, 0.0, 0.0]], atol=1e-6)    # 0.1 m per 1 s step
+    assert occ.occupied[1, 3, 1, 1] and occ.occupied[1].sum() == 1
+
+
+def test_closed_mesh_fills_its_interior():
+    grid = Grid.from_bounds((0, 0, 0), (1, 1, 1), 0.1)
+    cell = make_cell([box_body("big", (0.5, 0.5, 0.5), (0.5, 0.5, 0.5))], grid=grid)
+    occ = compute_occupancy(cell).occupied[0]
+    assert occ[5, 5, 5] and occ[4, 4, 4]                   # centre voxels, far from the surface
+    assert occ.sum() == 6 ** 3                             # x in [0.25, 0.75] touches voxels 2..7
