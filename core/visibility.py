@@ -106,28 +106,6 @@ class EmbreeGeometry:
         return self._scene([(b.vertices[t], b.faces) for b in self.cell.hazards])
 
 
-def occluded(scene, origins: np.ndarray, targets: np.ndarray, threads: int = 1) -> np.ndarray:
-    """Bool (n,): the segment origin→target is blocked by ``scene`` (None: nothing blocks)."""
-    n = len(targets)
-    if scene is None or n == 0:
-        return np.zeros(n, bool)
-    d = targets - origins
-    dist = np.linalg.norm(d, axis=1)
-    dirs = np.ascontiguousarray(d / np.maximum(dist, 1e-12)[:, None], dtype=np.float32)
-    orig = np.ascontiguousarray(np.broadcast_to(origins, targets.shape), dtype=np.float32)
-    tfar = np.ascontiguousarray(np.maximum(dist - END_TOLERANCE, 0.0), dtype=np.float32)
-    chunks = np.array_split(np.arange(n), max(1, min(threads, n // 20000 + 1)))
-    if len(chunks) == 1:
-        return scene.run(orig, dirs, dists=tfar, query="OCCLUDED") != -1
-
-    def run(ix):
-        return scene.run(np.ascontiguousarray(orig[ix]), np.ascontiguousarray(dirs[ix]),
-                         dists=np.ascontiguousarray(tfar[ix]), query="OCCLUDED") != -1
-
-    with ThreadPoolExecutor(len(chunks)) as pool:
-        return np.concatenate(list(pool.map(run, chunks)))
-
-
 @dataclass(frozen=True, eq=False)
 class OcclusionTable:
     """Per candidate position, which support pairs have a clear sight line (packed bits).
@@ -149,40 +127,73 @@ class OcclusionTable:
 
 
 def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, threads: int = 0,
-                    progress=None, geometry: EmbreeGeometry | None = None) -> OcclusionTable:
-    """Trace every sight line (position → support voxel centre) once per step."""
+                    progress=None, geometry: EmbreeGeometry | None = None, block: int = 64) -> OcclusionTable:
+    """Trace every sight line (position → support voxel centre) once per step.
+
+    Static geometry is traced once per position over all support voxels; the hazard scene of
+    each step is built once and shared by every position. Work is split into blocks of
+    ``block`` positions spread over ``threads`` threads (Embree releases the GIL), which also
+    keeps the per-block arrays small enough to stay in cache.
+    """
     threads = _thread_count(threads)
     geometry = geometry or EmbreeGeometry(cell)
     grid = cell.grid
     positions = np.asarray(positions, float).reshape(-1, 3)
     centers_u = grid.centers_of(support.union)
     far = cell.camera.far
-    n_pos = len(positions)
+    n_pos, n_u = len(positions), len(support.union)
     total = n_pos + support.steps
-    # Static sight lines: one pass per position, over the union of support voxels.
-    clear_u = np.zeros((n_pos, len(support.union)), bool)
-    for c in range(n_pos):
-        dist = np.linalg.norm(centers_u - positions[c], axis=1)
-        reach = dist <= far
-        blocked = occluded(geometry.static, positions[c], centers_u[reach], threads)
-        clear_u[c, np.nonzero(reach)[0][~blocked]] = True
-        if c % 16 == 0:
-            report(progress, "sight lines", c, total)
-    bits = []
-    for t in range(support.steps):
-        report(progress, "sight lines", n_pos + t, total)
-        sl = support.step_slice(t)
-        pu = support.pair_union[sl]
-        clear = clear_u[:, pu]                              # (C, S_t)
-        cand, pair = np.nonzero(clear)
-        if len(cand):
+    # Unit directions and lengths of every sight line, reused by every step.
+    dirs = np.empty((n_pos, n_u, 3), np.float32)
+    dist = np.empty((n_pos, n_u), np.float32)
+    clear_u = np.zeros((n_pos, n_u), bool)
+    origins32 = positions.astype(np.float32)
+    blocks = [slice(b, min(b + block, n_pos)) for b in range(0, n_pos, block)]
+
+    def static_block(sl):
+        d = centers_u[None, :, :] - positions[sl, None, :]
+        length = np.linalg.norm(d, axis=2)
+        dirs[sl] = d / np.maximum(length, 1e-12)[..., None]
+        dist[sl] = length
+        reach = length <= far
+        cand, pair = np.nonzero(reach)
+        ok = np.zeros(reach.shape, bool)
+        if geometry.static is None:
+            ok = reach
+        elif len(cand):
+            hit = _run_occluded(geometry.static, origins32[sl][cand], dirs[sl][cand, pair], dist[sl][cand, pair])
+            ok[cand[~hit], pair[~hit]] = True
+        clear_u[sl] = ok
+
+    with ThreadPoolExecutor(threads) as pool:
+        for k, _ in enumerate(pool.map(static_block, blocks)):
+            report(progress, "sight lines", min((k + 1) * block, n_pos), total)
+        bits = []
+        for t in range(support.steps):
+            report(progress, "sight lines", n_pos + t, total)
+            sl_t = support.step_slice(t)
+            pu = support.pair_union[sl_t]
             scene = geometry.hazard_scene(t)
-            targets = centers_u[pu[pair]]
-            blocked = occluded(scene, positions[cand], targets, threads)
-            clear[cand[blocked], pair[blocked]] = False
-        bits.append(np.packbits(clear, axis=1))
+
+            def hazard_block(sl, pu=pu, scene=scene):
+                clear = clear_u[sl][:, pu]
+                cand, pair = np.nonzero(clear)
+                if len(cand):
+                    u = pu[pair]
+                    hit = _run_occluded(scene, origins32[sl][cand], dirs[sl][cand, u], dist[sl][cand, u])
+                    clear[cand[hit], pair[hit]] = False
+                return np.packbits(clear, axis=1)
+
+            bits.append(np.concatenate(list(pool.map(hazard_block, blocks)), axis=0))
     report(progress, "sight lines", total, total)
     return OcclusionTable(positions, tuple(bits), far)
+
+
+def _run_occluded(scene, origins, dirs, dist) -> np.ndarray:
+    """Embree occlusion query for float32 rays ending END_TOLERANCE before ``dist``."""
+    tfar = np.maximum(dist - np.float32(END_TOLERANCE), np.float32(0.0))
+    return scene.run(np.ascontiguousarray(origins), np.ascontiguousarray(dirs),
+                     dists=np.ascontiguousarray(tfar), query="OCCLUDED") != -1
 
 
 def frustum_masks(model: CameraModel, poses, points: np.ndarray) -> np.ndarray:
