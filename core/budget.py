@@ -36,9 +36,21 @@ def check_dense(grid, steps: int, radius: float, limit_gb: float) -> int:
     return need
 
 
-def table_bytes(candidates: int, pairs: int, union: int, max_step_pairs: int) -> int:
-    """Bytes of the sight-line table plus the per-round scoring work arrays."""
-    return int(candidates * pairs / 8 + candidates * union + candidates * max_step_pairs * 10)
+def table_bytes(candidates: int, pairs: int, union: int, max_step_pairs: int, triangles: int = 0, steps: int = 0) -> int:
+    """Bytes of the sight-line table, its work arrays (directions and lengths per sight line,
+    per-round frustum masks and unpacked rows) and the kept hazard scenes (~100 B/triangle)."""
+    return int(candidates * pairs / 8 + candidates * union * 17 + candidates * max_step_pairs * 10 + triangles * steps * 100)
+
+
+def check_table(candidates: int, support, triangles: int, limit_gb: float) -> int:
+    """Raise CellError when the sight-line table and scenes would not fit the memory limit."""
+    max_step = int(max(support.offsets[1:] - support.offsets[:-1])) if support.steps else 0
+    need = table_bytes(candidates, support.pairs, len(support.union), max_step, triangles, support.steps)
+    if need > limit_gb * 1e9:
+        raise CellError(f"{candidates} candidates x {support.pairs} (step, voxel) pairs need about {need / 1e9:.1f} GB of "
+                        f"sight-line table, above the memory limit of {limit_gb:g} GB; use a coarser candidate spacing, "
+                        f"fewer steps or a larger voxel_size (or raise planner.memory_limit_gb)")
+    return need
 
 
 def sight_line_seconds(candidates: int, pairs: int, union: int, triangles: int, steps: int, threads: int) -> float:

@@ -125,7 +125,7 @@ def cmd_info(args, bar) -> int:
     max_step = int(max(s.offsets[1:] - s.offsets[:-1])) if s.steps else 0
     tris = sum(len(b.faces) for b in cell.hazards)
     threads = cell.planner.threads or (os.cpu_count() or 1)
-    mem = dense + table_bytes(len(candidates), s.pairs, len(s.union), max_step)
+    mem = dense + table_bytes(len(candidates), s.pairs, len(s.union), max_step, tris, cell.steps)
     print(f"cell            {cell.name}  ({cell.source})")
     print(f"grid            {cell.grid.shape[0]} x {cell.grid.shape[1]} x {cell.grid.shape[2]} = {cell.grid.size} voxels of {cell.grid.voxel_size} m")
     print(f"cycle           {cell.steps} steps over {cell.period:g} s (dt = {cell.dt:.3f} s)")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .budget import check_table
 from .camera import CameraPose, in_frustum, look_at
 from .coverage import coverage_per_step, importance_centre, relative_coverage
 from .errors import CellError
@@ -66,6 +67,7 @@ class Prepared:
     candidate_volume: np.ndarray
     table: OcclusionTable | None
     timings: dict = field(default_factory=dict)
+    geometry: EmbreeGeometry | None = None
 
 
 def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy | None = None,
@@ -88,10 +90,14 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     if support.pairs == 0:
         raise CellError("no voxel lies near the hazard: the robot never enters the grid; enlarge grid.min/max around it")
     t0 = time.perf_counter()
-    if cell.planner.visibility == "embree" and table is None:
-        table = occlusion_table(cell, support, candidates, cell.planner.threads, progress)
+    geometry = None
+    if cell.planner.visibility == "embree":
+        check_table(len(candidates), support, sum(len(b.faces) for b in cell.hazards), cell.planner.memory_limit_gb)
+        geometry = EmbreeGeometry(cell, keep=True)
+        if table is None:
+            table = occlusion_table(cell, support, candidates, cell.planner.threads, progress, geometry)
     timings["sight_lines"] = time.perf_counter() - t0
-    return Prepared(cell, occupancy, support, candidates, owner, table, timings)
+    return Prepared(cell, occupancy, support, candidates, owner, table, timings, geometry)
 
 
 def importance_for(prepared: Prepared, params: ImportanceParams | None = None, registry=None) -> ImportanceMap:
@@ -137,7 +143,9 @@ def _seen(prepared: Prepared, poses, rows=None, progress=None) -> np.ndarray:
         return seen_paper(cell, prepared.occupancy, prepared.support, poses, progress)
     positions = np.array([p.position for p in poses], float).reshape(-1, 3)
     if rows is None:
-        table = occlusion_table(cell, prepared.support, positions, cell.planner.threads)
+        if prepared.geometry is None:
+            prepared.geometry = EmbreeGeometry(cell, keep=True)
+        table = occlusion_table(cell, prepared.support, positions, cell.planner.threads, geometry=prepared.geometry)
         rows = np.arange(len(poses))
     else:
         table = prepared.table

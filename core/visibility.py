@@ -84,8 +84,10 @@ def _thread_count(threads: int) -> int:
 class EmbreeGeometry:
     """Embree scenes: one for the static meshes, one per step for all hazard bodies."""
 
-    def __init__(self, cell: Workcell):
+    def __init__(self, cell: Workcell, keep: bool = False):
         self.cell = cell
+        self.keep = keep
+        self._hazard = {}
         self.static = self._scene([(m.vertices, m.faces) for m in cell.static])
 
     @staticmethod
@@ -103,7 +105,14 @@ class EmbreeGeometry:
         return scene
 
     def hazard_scene(self, t: int):
-        return self._scene([(b.vertices[t], b.faces) for b in self.cell.hazards])
+        """The hazard's scene at step t; with ``keep`` it is built once and kept (later
+        evaluations then skip the BVH builds, at ~100 bytes per triangle and step)."""
+        scene = self._hazard.get(t)
+        if scene is None:
+            scene = self._scene([(b.vertices[t], b.faces) for b in self.cell.hazards])
+            if self.keep:
+                self._hazard[t] = scene
+        return scene
 
 
 @dataclass(frozen=True, eq=False)

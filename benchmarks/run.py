@@ -1,0 +1,212 @@
+"""CamPlace benchmarks on the sample UR3 cell (see README, Performance).
+
+    python benchmarks/run.py [--cell CELL] [--skip SECTION ...] [--out benchmarks/results]
+
+Sections (each timed in this one run, on this machine):
+- ``plan``: cell file → plan.json for 3 cameras with no cache, broken down by stage.
+- ``replan``: the same after changing only importance parameters, with a warm cache.
+- ``paper_vs_fast``: the planner's cameras evaluated with ``paper`` and ``embree`` visibility:
+  time per (camera, step) and the coverage difference.
+- ``threads``: sight-line tracing with 1 thread and with every core.
+- ``orientations``: scoring 1 vs 16 orientations per candidate position from one table.
+- ``scaling``: sight-line time against the number of traced rays (candidates × pairs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.cache import prepare_with_cache  # noqa: E402
+from core.camera import look_at  # noqa: E402
+from core.cellfile import load_cell  # noqa: E402
+from core.cli import main as cli_main  # noqa: E402
+from core.planner import _scores_embree, evaluate, importance_for, plan, prepare  # noqa: E402
+from core.visibility import occlusion_table  # noqa: E402
+from core.workcell import ImportanceParams  # noqa: E402
+
+
+def timed(fn, *args, **kw):
+    t0 = time.perf_counter()
+    out = fn(*args, **kw)
+    return out, time.perf_counter() - t0
+
+
+def bench_plan(cell_path: Path, work: Path) -> dict:
+    out_dir = work / "plan"
+    _, wall = timed(cli_main, ["plan", str(cell_path), "--out", str(out_dir), "--no-cache", "--quiet"])
+    doc = json.loads((out_dir / "plan.json").read_text())
+    return {"wall_s": wall, "stages_s": doc["timings_s"], "coverage": [c["coverage"] for c in doc["cameras"]],
+            "target_s": 60.0, "met": wall <= 60.0}
+
+
+def bench_replan(cell_path: Path, work: Path) -> dict:
+    cache = work / "cache"
+    args = ["plan", str(cell_path), "--cache-dir", str(cache), "--quiet"]
+    _, cold = timed(cli_main, args + ["--out", str(work / "cold")])
+    text = cell_path.read_text()
+    changed = cell_path.parent / f".bench_replan_{os.getpid()}.toml"
+    # Only importance parameters change: thresholds, weights and the access plane's reach.
+    new = text.replace("l_d = 0.2", "l_d = 0.15").replace("w_v = 1.0", "w_v = 2.0").replace("l_max = 0.7", "l_max = 0.9")
+    changed.write_text(new)
+    try:
+        _, warm = timed(cli_main, ["plan", str(changed), "--cache-dir", str(cache), "--quiet", "--out", str(work / "warm")])
+        _, fewer = timed(cli_main, ["plan", str(changed), "--cache-dir", str(cache), "--quiet", "--max-cameras", "2",
+                                    "--out", str(work / "warm2")])
+    finally:
+        changed.unlink()
+    doc = json.loads((work / "warm" / "plan.json").read_text())
+    return {"cold_s": cold, "replan_importance_s": warm, "replan_camera_count_s": fewer,
+            "cache": doc["timings_s"].get("cache"), "stages_s": doc["timings_s"], "target_s": 5.0,
+            "met": max(warm, fewer) <= 5.0}
+
+
+def bench_paper_vs_fast(cell, prepared, result) -> dict:
+    poses = [c.pose for c in result.cameras]
+    steps = cell.steps
+    fast, t_fast = timed(evaluate, prepared, poses)
+    paper_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
+    pp = prepare(paper_cell, occupancy=prepared.occupancy)
+    paper, t_paper = timed(evaluate, pp, poses)
+    per_fast = t_fast / (len(poses) * steps)
+    per_paper = t_paper / (len(poses) * steps)
+    agree = float(np.mean(fast.seen == paper.seen))
+    return {"cameras": len(poses), "steps": steps,
+            "embree_s_per_camera_step": per_fast, "paper_s_per_camera_step": per_paper,
+            "ratio": per_paper / per_fast,
+            "coverage_embree": [c.coverage for c in fast.cameras], "coverage_paper": [c.coverage for c in paper.cameras],
+            "coverage_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(fast.cameras, paper.cameras)],
+            "pair_agreement": agree, "targets": {"ratio": 100.0, "difference_pp": 1.0},
+            "met": per_paper / per_fast >= 100 and all(abs(100 * (a.coverage - b.coverage)) <= 1.0
+                                                       for a, b in zip(fast.cameras, paper.cameras))}
+
+
+def bench_threads(cell, prepared) -> dict:
+    cand = prepared.candidates[::4]
+    out = {}
+    for threads in (1, os.cpu_count() or 1):
+        _, t = timed(occlusion_table, cell, prepared.support, cand, threads)
+        out[f"{threads}_threads_s"] = t
+    out["candidates"] = len(cand)
+    out["speedup"] = out["1_threads_s"] / out[f"{os.cpu_count() or 1}_threads_s"]
+    return out
+
+
+def bench_orientations(cell, prepared) -> dict:
+    imp = importance_for(prepared)
+    weights = prepared.support.gather(imp.importance).astype(np.float64)
+    valid = np.ones(len(prepared.candidates), bool)
+    rng = np.random.default_rng(0)
+    centre = np.array([0.0, 0.0, 0.9])
+    one = [look_at(p, centre) for p in prepared.candidates]
+    _, t1 = timed(_scores_embree, prepared, one, valid, weights)
+    t_many = 0.0
+    for _ in range(16):
+        target = centre + rng.uniform(-0.2, 0.2, 3)
+        poses = [look_at(p, target) for p in prepared.candidates]
+        _, t = timed(_scores_embree, prepared, poses, valid, weights)
+        t_many += t
+    sight = prepared.timings.get("sight_lines", float("nan"))
+    return {"score_1_orientation_s": t1, "score_16_orientations_s": t_many, "sight_lines_s": sight,
+            "cost_16_vs_1_including_sight_lines": (sight + t_many) / (sight + t1)}
+
+
+def bench_scaling(cell, prepared) -> dict:
+    rows = []
+    for frac in (8, 4, 2, 1):
+        cand = prepared.candidates[::frac]
+        _, t = timed(occlusion_table, cell, prepared.support, cand)
+        rows.append({"candidates": len(cand), "rays": int(len(cand) * (prepared.support.pairs + len(prepared.support.union))),
+                     "seconds": t})
+    for step_frac in (4, 2):
+        sub = dataclasses.replace(cell, times=cell.times[::step_frac],
+                                  hazards=tuple(dataclasses.replace(b, vertices=b.vertices[::step_frac]) for b in cell.hazards))
+        ps = prepare(dataclasses.replace(sub, planner=dataclasses.replace(sub.planner, visibility="paper")))
+        cand = prepared.candidates[::2]
+        _, t = timed(occlusion_table, sub, ps.support, cand)
+        rows.append({"candidates": len(cand), "steps": sub.steps, "rays": int(len(cand) * (ps.support.pairs + len(ps.support.union))),
+                     "seconds": t})
+    rays = np.array([r["rays"] for r in rows], float)
+    secs = np.array([r["seconds"] for r in rows])
+    slope, intercept = np.polyfit(rays, secs, 1)
+    return {"rows": rows, "fit": {"seconds_per_mray": slope * 1e6, "intercept_s": intercept}}
+
+
+def plot_scaling(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["rows"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([r["rays"] / 1e6 for r in rows], [r["seconds"] for r in rows], "o")
+    xs = np.linspace(0, max(r["rays"] for r in rows) / 1e6, 20)
+    ax.plot(xs, result["fit"]["seconds_per_mray"] * xs + result["fit"]["intercept_s"], "-", label="linear fit")
+    ax.set_xlabel("sight lines traced (millions, upper bound)")
+    ax.set_ylabel("time (s)")
+    ax.set_title("Sight-line table: time against work (UR3 cell)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cell", type=Path, default=ROOT / "sample_scenes" / "ur3_cell" / "cell.toml")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--skip", nargs="*", default=[], choices=["plan", "replan", "paper_vs_fast", "threads", "orientations", "scaling"])
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="camplace-bench-"))
+    results = {"machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                           "python": platform.python_version(), "numpy": np.__version__},
+               "cell": str(args.cell.relative_to(ROOT) if args.cell.is_relative_to(ROOT) else args.cell),
+               "date": time.strftime("%Y-%m-%d")}
+    try:
+        if "plan" not in args.skip:
+            results["plan"] = bench_plan(args.cell, work)
+            print("plan:", json.dumps(results["plan"], indent=1), flush=True)
+        if "replan" not in args.skip:
+            results["replan"] = bench_replan(args.cell, work)
+            print("replan:", json.dumps(results["replan"], indent=1), flush=True)
+        cell = load_cell(args.cell, {"max_cameras": 3, "target_coverage": 1.0})
+        prepared = prepare_with_cache(cell, work / "cache")
+        result = plan(prepared, max_cameras=3, target_coverage=1.0)
+        if "paper_vs_fast" not in args.skip:
+            results["paper_vs_fast"] = bench_paper_vs_fast(cell, prepared, result)
+            print("paper_vs_fast:", json.dumps(results["paper_vs_fast"], indent=1), flush=True)
+        if "threads" not in args.skip:
+            results["threads"] = bench_threads(cell, prepared)
+            print("threads:", json.dumps(results["threads"], indent=1), flush=True)
+        if "orientations" not in args.skip:
+            results["orientations"] = bench_orientations(cell, prepared)
+            print("orientations:", json.dumps(results["orientations"], indent=1), flush=True)
+        if "scaling" not in args.skip:
+            results["scaling"] = bench_scaling(cell, prepared)
+            print("scaling:", json.dumps(results["scaling"], indent=1), flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "latest.json").write_text(json.dumps(results, indent=2) + "\n")
+    if "scaling" in results:
+        plot_scaling(results["scaling"], args.out / "scaling.png")
+    print(f"wrote {args.out / 'latest.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
