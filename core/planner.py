@@ -152,14 +152,30 @@ def _seen(prepared: Prepared, poses, rows=None, progress=None) -> np.ndarray:
     return seen_embree(cell, prepared.support, table, rows, poses)
 
 
+def _frustum_rows(cell: Workcell, poses, valid, points: np.ndarray, chunk: int = 128) -> np.ndarray:
+    """Bool (P, n): frustum test of many poses at once (vectorised :func:`in_frustum`)."""
+    model = cell.camera
+    out = np.zeros((len(poses), len(points)), bool)
+    idx = np.nonzero(valid)[0]
+    for start in range(0, len(idx), chunk):
+        rows = idx[start:start + chunk]
+        pos = np.array([poses[r].position for r in rows])
+        fwd = np.array([poses[r].forward for r in rows])
+        up = np.array([poses[r].up for r in rows])
+        right = np.cross(fwd, up)
+        d = points[None, :, :] - pos[:, None, :]
+        depth = np.einsum("pnk,pk->pn", d, fwd)
+        x = np.abs(np.einsum("pnk,pk->pn", d, right))
+        y = np.abs(np.einsum("pnk,pk->pn", d, up))
+        out[rows] = ((depth >= model.near) & (depth <= model.far)
+                     & (x <= depth * model.tan_half_h) & (y <= depth * model.tan_half_v))
+    return out
+
+
 def _scores_embree(prepared: Prepared, poses, valid, weights) -> np.ndarray:
     """c of eq. 6 over the cycle for every candidate pose, from the sight-line table."""
     cell, support, table = prepared.cell, prepared.support, prepared.table
-    centers_u = cell.grid.centers_of(support.union)
-    frus = np.zeros((len(poses), len(support.union)), bool)
-    for c, pose in enumerate(poses):
-        if valid[c]:
-            frus[c] = in_frustum(cell.camera, pose, centers_u)
+    frus = _frustum_rows(cell, poses, valid, cell.grid.centers_of(support.union))
     scores = np.zeros(len(poses))
     for t in range(support.steps):
         sl = support.step_slice(t)
