@@ -15,22 +15,15 @@ from __future__ import annotations
 
 import atexit
 import importlib.util
-import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import tomllib
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-DIST = REPO / "dist"
-MANIFEST = REPO / "blender_manifest.toml"
-WHEELS_LOCK = REPO / "scripts" / "wheels.lock.json"
-ADDON_REPO = "user_default"
+from .helpers import ADDON_REPO, addon_module, ensure_built_zip, locked_wheels
 
 
 def _isolate_home() -> str:
@@ -83,61 +76,7 @@ if bpy is None:
     def pytest_pycollect_makemodule(module_path, parent):
         return _ModuleWithoutBpy.from_parent(parent, path=module_path)
 
-
-def manifest() -> dict:
-    return tomllib.loads(MANIFEST.read_text())
-
-
-def addon_module() -> str:
-    return f"bl_ext.{ADDON_REPO}.{manifest()['id']}"
-
-
-def blender_ext_cli() -> Path:
-    """Blender's extension command line tool, as shipped in the bpy wheel."""
-    path = Path(bpy.utils.system_resource("SCRIPTS")) / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
-    assert path.is_file(), path
-    return path
-
-
-def _sources() -> list[Path]:
-    files = [REPO / "__init__.py", MANIFEST]
-    for package in ("camplace_addon", "core"):
-        files += [p for p in (REPO / package).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
-    files += [REPO / w for w in manifest().get("wheels", [])]
-    return files
-
-
-def ensure_built_zip(platform: str) -> Path:
-    """dist/<id>-<version>-<platform>.zip, rebuilt as `make extension` does when missing or stale."""
-    m = manifest()
-    zip_path = DIST / f"{m['id']}-{m['version']}-{platform.replace('-', '_')}.zip"
-    if zip_path.exists() and zip_path.stat().st_mtime >= max(p.stat().st_mtime for p in _sources() if p.exists()):
-        return zip_path
-    run = dict(check=True, cwd=REPO, capture_output=True, text=True)
-    try:
-        if subprocess.run([sys.executable, "scripts/fetch_wheels.py", "--check"], cwd=REPO).returncode:
-            subprocess.run([sys.executable, "scripts/fetch_wheels.py"], **run)
-        DIST.mkdir(exist_ok=True)
-        subprocess.run([sys.executable, str(blender_ext_cli()), "build", "--source-dir", str(REPO),
-                        "--output-dir", str(DIST), "--split-platforms"], **run)
-        subprocess.run([sys.executable, str(blender_ext_cli()), "validate", str(zip_path)], **run)
-    except subprocess.CalledProcessError as ex:
-        pytest.fail(f"building the extension failed: {ex.cmd}\n{ex.stdout}\n{ex.stderr}")
-    return zip_path
-
-
-def locked_wheels(platform: str, python: str) -> dict[str, str]:
-    """{distribution dir name prefix: version} of the wheels bundled for one target."""
-    lock = json.loads(WHEELS_LOCK.read_text())
-    out = {}
-    for name, info in lock["wheels"].items():
-        if f"{platform}/{python}" in info["targets"]:
-            dist, version = name.split("-")[:2]
-            out[dist] = version
-    return out
-
-
-if bpy is not None:
+else:
 
     @pytest.fixture(scope="session")
     def bpy_home() -> str:

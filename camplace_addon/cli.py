@@ -1,0 +1,138 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``blender -b [cell.blend] --command camplace <plan|evaluate|import-cell> ...``
+
+Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 internal error.
+
+- ``plan --out DIR [--max-cameras N] [--target-coverage F] [--save FILE.blend]``: writes
+  plan.json and importance.npz (``core.export``; ``cell.source = "blender:<file>"``).
+- ``evaluate --cameras FILE [--out DIR]``: coverage of a plan.json or JSON list of poses.
+- ``import-cell CELL.toml --save FILE.blend``: the cell as a ready Blender scene.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import traceback
+
+import bpy
+
+from . import compute, extract, scene_build
+from ._core import core
+
+_HANDLE = None
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="blender --command camplace", exit_on_error=False)
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan cameras for the loaded .blend")
+    p.add_argument("--max-cameras", type=int)
+    p.add_argument("--target-coverage", type=float)
+    p.add_argument("--visibility", choices=("embree", "paper"))
+    p.add_argument("--out", required=True)
+    p.add_argument("--save", help="also save the .blend with the planned cameras here")
+    p = sub.add_parser("evaluate", help="coverage of given cameras in the loaded .blend")
+    p.add_argument("--cameras", required=True)
+    p.add_argument("--out")
+    p = sub.add_parser("import-cell", help="build a Blender scene from a cell.toml")
+    p.add_argument("cell")
+    p.add_argument("--save", required=True)
+    return ap
+
+
+def _loaded_cell(context):
+    CellError = core("errors").CellError
+    if not bpy.data.filepath:
+        raise CellError("no .blend file is loaded (did it fail to open?); run `blender -b CELL.blend --command camplace ...`")
+    if extract.workspace_object(context.scene) is None:
+        raise CellError(f"{bpy.data.filepath}: the scene has no CamPlace workspace object; is this a CamPlace cell? "
+                        "(import one with `--command camplace import-cell CELL.toml --save FILE.blend`)")
+    return extract.extract_workcell(context)
+
+
+def _print_cameras(result):
+    for c in result.cameras:
+        pos = ", ".join(f"{v:6.3f}" for v in c.pose.position)
+        print(f"{c.name:<22} [{pos}] {100 * c.gain:7.2f}% {100 * c.coverage:8.2f}%")
+    print(f"coverage c_rel = {100 * result.coverage:.2f}%  ({result.visibility} visibility, stop: {result.stop_reason})")
+
+
+def cmd_plan(args, context):
+    export = core("export")
+    cell = _loaded_cell(context)
+    overrides = {k: v for k, v in (("max_cameras", args.max_cameras), ("target_coverage", args.target_coverage),
+                                   ("visibility", args.visibility)) if v is not None}
+    if overrides:
+        cell = core("workcell").validate_workcell(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, **overrides)))
+    prepared, imp, result = compute.run_plan(cell)
+    export.write_outputs(args.out, {"plan.json": export.plan_document(cell, result),
+                                    "importance.npz": export.importance_arrays(cell, prepared.occupancy, imp)})
+    _print_cameras(result)
+    if args.save:
+        scene_build.write_plan(context.scene, cell, result)
+        bpy.ops.wm.save_as_mainfile(filepath=args.save, copy=True)
+    return 0
+
+
+def cmd_evaluate(args, context):
+    export = core("export")
+    cell = _loaded_cell(context)
+    poses, names = export.read_camera_file(args.cameras)
+    _, result = compute.run_evaluate(cell, poses, names)
+    if args.out:
+        export.write_outputs(args.out, {"evaluation.json": export.plan_document(cell, result, kind="evaluation")})
+    _print_cameras(result)
+    return 0
+
+
+def cmd_import_cell(args, context):
+    cell = scene_build.import_cell(context, args.cell)
+    bpy.ops.wm.save_as_mainfile(filepath=args.save)
+    print(f"camplace: imported {cell.name} into {args.save}")
+    return 0
+
+
+def main(argv, context=None) -> int:
+    context = context or bpy.context
+    CellError, Cancelled = core("errors").CellError, core("errors").Cancelled
+    try:
+        args = _parser().parse_args(list(argv))
+    except SystemExit as exc:   # --help, or argparse's own usage error
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    except argparse.ArgumentError as exc:
+        print(f"camplace: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return {"plan": cmd_plan, "evaluate": cmd_evaluate, "import-cell": cmd_import_cell}[args.command](args, context)
+    except CellError as exc:
+        print(f"camplace: error: {exc}", file=sys.stderr)
+        return 2
+    except (Cancelled, KeyboardInterrupt):
+        print("camplace: cancelled; nothing was written", file=sys.stderr)
+        return 130
+    except Exception:
+        traceback.print_exc()
+        print("camplace: internal error (a bug); please report it with the traceback above", file=sys.stderr)
+        return 1
+
+
+def _command(argv):
+    return main(argv)
+
+
+def register_extra() -> None:
+    global _HANDLE
+    if hasattr(bpy.utils, "register_cli_command") and _HANDLE is None:
+        _HANDLE = bpy.utils.register_cli_command("camplace", _command)
+
+
+def unregister_extra() -> None:
+    global _HANDLE
+    if _HANDLE is not None and hasattr(bpy.utils, "unregister_cli_command"):
+        bpy.utils.unregister_cli_command(_HANDLE)
+    _HANDLE = None
+
+
+CLASSES = ()

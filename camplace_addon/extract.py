@@ -1,0 +1,230 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Scene → :class:`core.workcell.Workcell` (main thread only: it needs ``bpy``).
+
+Objects take part through their custom property ``camplace_role``:
+
+- ``workspace``    its world bounding box is the voxel grid (voxels of ``scene.camplace.voxel_size``)
+- ``hazard``       a mesh that moves through the cycle (also: every mesh below an object of role ``robot``)
+- ``static``       an obstacle that does not move (sampled at the current frame)
+- ``mount``        world bounding box where cameras may go (``camplace_spacing`` overrides the spacing)
+- ``access_plane`` a plane: point = location, normal = local +Z in world (``camplace_l_max`` overrides l_max)
+- ``worker_zone``  world bounding box (an empty: its location) where the worker stands (``camplace_l_max``)
+
+An object's ``camplace_name`` custom property, when present, is its name in the cell (import-cell
+sets it to the cell file's name); otherwise the object's name is used.
+
+The cycle is the scene's frame range, ``frame_start`` … ``frame_end`` + 1 (which wraps to
+``frame_start``), sampled at ``scene.camplace.steps`` evenly spaced (sub)frames; frames are
+converted to seconds with the scene's frame rate (``fps / fps_base``).
+
+Precision: Blender stores coordinates and settings as float32 (0.1 → 0.10000000149).  Box bounds,
+plane points and normals, mesh vertices (m) and float settings are rounded to 6 decimals (1 µm),
+which gives back the decimals a user typed or a cell file held: without it a grid of 1.6 m / 0.1 m
+comes out as 16.0000001 voxels (rounded up to 17) and a table top at z = 0.2 lies 3 nm inside the
+next voxel layer.  Moving hazards are still only as exact as Blender's float32 evaluation
+(≲ 1e-6 m after rounding).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import bpy
+from mathutils import Vector
+
+from ._core import core
+
+ROLE = "camplace_role"
+ROUND = 6   # decimals (m) for box bounds, plane points and normals
+
+
+def role(obj) -> str:
+    return str(obj.get(ROLE, ""))
+
+
+def cell_name(obj) -> str:
+    return str(obj.get("camplace_name", obj.name))
+
+
+def world_bounds(obj):
+    """(min, max) world corners (m) of an object's bounding box; an empty gives its location twice."""
+    mw = np.array(obj.matrix_world, float)
+    if obj.type == "EMPTY":
+        pts = mw[:3, 3][None]
+    else:
+        local = np.array([tuple(c) for c in obj.bound_box], float)
+        pts = local @ mw[:3, :3].T + mw[:3, 3]
+    lo, hi = np.round(pts.min(axis=0), ROUND), np.round(pts.max(axis=0), ROUND)
+    return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+
+
+def _objects(scene, wanted: str):
+    return sorted((o for o in scene.objects if role(o) == wanted), key=_order)
+
+
+def hazard_objects(scene):
+    """Meshes of role ``hazard`` and meshes below a ``robot`` object (without a role of their own)."""
+    out = []
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        r = role(obj)
+        if r == "hazard":
+            out.append(obj)
+        elif not r:
+            parent = obj.parent
+            while parent is not None:
+                if role(parent) == "robot":
+                    out.append(obj)
+                    break
+                parent = parent.parent
+    return sorted(out, key=_order)
+
+
+def _order(obj):
+    """Objects with ``camplace_order`` (set by import-cell: the cell file's order) first, then by name."""
+    order = obj.get("camplace_order")
+    return (0, int(order), obj.name) if order is not None else (1, 0, obj.name)
+
+
+def _mesh_arrays(obj, depsgraph):
+    """World vertices (V, 3) float64 and triangles (F, 3) int64 of an object's evaluated mesh."""
+    ev = obj.evaluated_get(depsgraph)
+    mesh = ev.to_mesh()
+    try:
+        mesh.calc_loop_triangles()
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tri)
+        mw = np.array(ev.matrix_world, float)
+    finally:
+        ev.to_mesh_clear()
+    verts = np.round(co.reshape(-1, 3).astype(np.float64) @ mw[:3, :3].T + mw[:3, 3], ROUND)
+    return verts, tri.reshape(-1, 3).astype(np.int64)
+
+
+def cycle_frames(scene):
+    """(frames (T,) as floats, times (T,) s, period s) of the scene's cycle."""
+    s = scene.camplace
+    first, last = scene.frame_start, scene.frame_end
+    n_frames = last - first + 1
+    fps = scene.render.fps / scene.render.fps_base
+    frames = first + np.arange(s.steps) * (n_frames / s.steps)
+    t0 = float(scene.get("camplace_time_offset", 0.0))
+    times = t0 + (frames - first) / fps
+    return frames, times, n_frames / fps
+
+
+def _set_frame(scene, frame: float):
+    whole = int(math.floor(frame))
+    scene.frame_set(whole, subframe=float(frame - whole))
+
+
+def _r(value) -> float:
+    """A float32 setting as the decimal the user typed (to 1e-6): 0.1f → 0.1."""
+    return float(round(float(value), ROUND))
+
+
+def camera_model_from(settings):
+    camera = core("camera")
+    if settings.camera_preset == "custom":
+        return camera.camera_model("custom", hfov_deg=_r(math.degrees(settings.hfov)),
+                                   vfov_deg=_r(math.degrees(settings.vfov)), width=settings.width, height=settings.height,
+                                   near=_r(settings.near), far=_r(settings.far))
+    return camera.camera_model(settings.camera_preset)
+
+
+def importance_params_from(settings):
+    return core("workcell").ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v))
+
+
+def planner_settings_from(settings):
+    return core("workcell").PlannerSettings(
+        max_cameras=settings.max_cameras, target_coverage=_r(settings.target_coverage), visibility=settings.visibility,
+        candidate_spacing=_r(settings.candidate_spacing))
+
+
+def workspace_object(scene):
+    found = _objects(scene, "workspace")
+    return found[0] if found else None
+
+
+def extract_workcell(context, scene=None):
+    """Build and validate the Workcell of ``scene``; CellError (one line) on bad input.
+
+    The scene's current frame is restored afterwards, whatever happens.
+    """
+    wc = core("workcell")
+    CellError = core("errors").CellError
+    scene = scene or context.scene
+    s = scene.camplace
+    spaces = _objects(scene, "workspace")
+    if not spaces:
+        raise CellError("the scene has no CamPlace workspace; add one (CamPlace ▸ Add Workspace) or set an object's "
+                        "custom property camplace_role = \"workspace\"")
+    if len(spaces) > 1:
+        raise CellError(f"the scene has {len(spaces)} workspace objects ({', '.join(o.name for o in spaces)}); keep one")
+    lo, hi = world_bounds(spaces[0])
+    grid = core("grid").Grid.from_bounds(lo, hi, _r(s.voxel_size))
+
+    hazard_objs = hazard_objects(scene)
+    if not hazard_objs:
+        raise CellError("the scene has no hazard; select the robot's meshes and use CamPlace ▸ Mark Hazard")
+    frames, times, period = cycle_frames(scene)
+    current, sub = scene.frame_current, scene.frame_subframe
+    per_obj = {o.name: [] for o in hazard_objs}
+    faces = {}
+    static = []
+    try:
+        for f in frames:
+            _set_frame(scene, float(f))
+            dg = context.evaluated_depsgraph_get()
+            for obj in hazard_objs:
+                v, tri = _mesh_arrays(obj, dg)
+                if obj.name not in faces:
+                    faces[obj.name] = tri
+                elif len(v) != len(per_obj[obj.name][0]) or not np.array_equal(tri, faces[obj.name]):
+                    raise CellError(f"hazard {obj.name!r}: its mesh topology changes at frame {f:g} (vertex or face "
+                                    "count/order differs); hazards need the same mesh at every frame — apply topology-"
+                                    "changing modifiers or animate the object's transform instead")
+                per_obj[obj.name].append(v)
+    finally:
+        scene.frame_set(current, subframe=sub)
+    dg = context.evaluated_depsgraph_get()
+    hazards = []
+    for obj in hazard_objs:
+        if len(faces[obj.name]) == 0:
+            raise CellError(f"hazard {obj.name!r} has no faces; mark a mesh with faces as hazard")
+        hazards.append(wc.HazardBody(cell_name(obj), np.stack(per_obj[obj.name]), faces[obj.name]))
+    for obj in _objects(scene, "static"):
+        if obj.type == "MESH":
+            v, tri = _mesh_arrays(obj, dg)
+            if len(tri):
+                static.append(wc.TriMesh(cell_name(obj), v, tri))
+    mounts = []
+    for obj in _objects(scene, "mount"):
+        mlo, mhi = world_bounds(obj)
+        mounts.append(wc.MountVolume(cell_name(obj), mlo, mhi, _r(obj.get("camplace_spacing", s.candidate_spacing))))
+    planes = []
+    for obj in _objects(scene, "access_plane"):
+        mw = obj.matrix_world
+        normal = np.array(mw.to_3x3() @ Vector((0.0, 0.0, 1.0)), float)
+        normal = normal / max(np.linalg.norm(normal), 1e-300)
+        planes.append(wc.AccessPlane(cell_name(obj), tuple(float(v) for v in np.round(np.array(mw.translation, float), ROUND)),
+                                     tuple(float(v) + 0.0 for v in np.round(normal, ROUND)),
+                                     _r(obj.get("camplace_l_max", s.access_l_max))))
+    zones = []
+    for obj in _objects(scene, "worker_zone"):
+        zlo, zhi = world_bounds(obj)
+        zones.append(wc.WorkerZone(cell_name(obj), zlo, zhi, _r(obj.get("camplace_l_max", s.access_l_max))))
+    source = f"blender:{bpy.data.filepath}" if bpy.data.filepath else "blender:<unsaved>"
+    name = scene.get("camplace_cell_name") or (bpy.path.display_name_from_filepath(bpy.data.filepath)
+                                              if bpy.data.filepath else scene.name)
+    cell = wc.Workcell(name=str(name), grid=grid, times=np.asarray(times, float), period=float(period),
+                       hazards=tuple(hazards), static=tuple(static), mount_volumes=tuple(mounts),
+                       access_planes=tuple(planes), worker_zones=tuple(zones), camera=camera_model_from(s),
+                       importance=importance_params_from(s), planner=planner_settings_from(s), source=source)
+    return wc.validate_workcell(cell)

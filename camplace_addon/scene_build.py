@@ -1,0 +1,343 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Creating CamPlace objects: helper boxes/planes, an imported cell.toml, planned cameras.
+
+Every object created here carries ``camplace_role`` and a name starting with "CamPlace ", and
+is drawn as wire (helpers) so it is recognisable in the viewport.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+import bpy
+from mathutils import Matrix, Quaternion, Vector
+
+from ._core import core
+
+RESULTS = "CamPlace Results"
+CELL = "CamPlace Cell"
+RESULT_ROLE = "result_camera"
+
+
+def _collection(scene, name: str):
+    coll = bpy.data.collections.get(name)
+    if coll is None:
+        coll = bpy.data.collections.new(name)
+    if coll.name not in scene.collection.children:
+        scene.collection.children.link(coll)
+    return coll
+
+
+def _box_mesh(name: str):
+    """A cube of half-size 1 centred at the origin (object scale = half extents)."""
+    mesh = bpy.data.meshes.new(name)
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    f = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh.from_pydata(v, [], f)
+    mesh.update()
+    return mesh
+
+
+def box_object(scene, name: str, role: str, lo, hi, collection=None, display="WIRE"):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    obj = bpy.data.objects.new(f"CamPlace {name}", _box_mesh(f"CamPlace {name}"))
+    obj.location = tuple((lo + hi) / 2)
+    obj.scale = tuple(np.maximum((hi - lo) / 2, 1e-6))
+    obj["camplace_role"] = role
+    obj["camplace_name"] = name
+    obj.display_type = display
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+def plane_object(scene, name: str, point, normal, l_max=None, size=1.0, collection=None):
+    mesh = bpy.data.meshes.new(f"CamPlace {name}")
+    h = size / 2
+    mesh.from_pydata([(-h, -h, 0), (h, -h, 0), (h, h, 0), (-h, h, 0)], [], [(0, 1, 2, 3)])
+    mesh.update()
+    obj = bpy.data.objects.new(f"CamPlace {name}", mesh)
+    obj.location = tuple(point)
+    obj.rotation_mode = "QUATERNION"
+    obj.rotation_quaternion = Vector(normal).normalized().to_track_quat("Z", "Y")
+    obj["camplace_role"] = "access_plane"
+    obj["camplace_name"] = name
+    if l_max is not None:
+        obj["camplace_l_max"] = float(l_max)
+    obj.display_type = "WIRE"
+    obj.show_axis = True   # the +Z arrow is the normal
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+def mesh_object(scene, name: str, role: str, vertices, faces, collection=None):
+    mesh = bpy.data.meshes.new(f"CamPlace {name}")
+    mesh.from_pydata([tuple(v) for v in np.asarray(vertices, float)], [], [tuple(int(i) for i in f) for f in faces])
+    mesh.update()
+    obj = bpy.data.objects.new(f"CamPlace {name}", mesh)
+    obj["camplace_role"] = role
+    obj["camplace_name"] = name
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+# --------------------------------------------------------------------------------------------
+# import-cell
+
+def scene_timing(scene, steps: int, period: float, t0: float = 0.0):
+    """Frames 1..steps, one per sample step; frame rate so that frame k+1 is at t0 + k·period/steps."""
+    dt = period / steps
+    fps = max(1, int(round(1.0 / dt)))
+    scene.render.fps = fps
+    scene.render.fps_base = fps * dt
+    scene.frame_start = 1
+    scene.frame_end = steps
+    scene["camplace_time_offset"] = float(t0)
+
+
+def import_cell(context, path):
+    """Create the objects of a cell.toml in ``context.scene`` and copy its settings; returns the Workcell."""
+    CellError = core("errors").CellError
+    rigid_fit = core("occupancy").rigid_fit
+    cell = core("cellfile").load_cell(path)
+    scene = context.scene
+    coll = _collection(scene, CELL)
+    # Check the hazards first: nothing is created when one of them cannot be keyframed rigidly.
+    motions = []
+    for body in cell.hazards:
+        v0 = body.vertices[0]
+        mats = []
+        for t in range(body.steps):
+            rot, trans = rigid_fit(v0, body.vertices[t])
+            err = float(np.abs(v0 @ rot.T + trans - body.vertices[t]).max())
+            if err > 1e-5:
+                raise CellError(f"hazard {body.name!r} is not rigid (deforms by {err:.2g} m at step {t}); import-cell "
+                                "keyframes rigid transforms only")
+            m = np.eye(4)
+            m[:3, :3], m[:3, 3] = rot, trans
+            mats.append(m)
+        motions.append(mats)
+
+    s = scene.camplace
+    s.voxel_size = cell.grid.voxel_size
+    s.steps = cell.steps
+    s.l_d, s.l_v, s.w_d, s.w_v = cell.importance.l_d, cell.importance.l_v, cell.importance.w_d, cell.importance.w_v
+    cam = cell.camera
+    presets = core("camera").PRESETS
+    if cam.name in presets and presets[cam.name] == cam:
+        s.camera_preset = cam.name
+    else:
+        s.camera_preset = "custom"
+    s.hfov, s.vfov = math.radians(cam.hfov_deg), math.radians(cam.vfov_deg)
+    s.width, s.height, s.near, s.far = cam.width, cam.height, cam.near, cam.far
+    p = cell.planner
+    s.max_cameras, s.target_coverage, s.visibility = p.max_cameras, p.target_coverage, p.visibility
+    s.candidate_spacing = p.candidate_spacing
+    scene["camplace_cell_name"] = cell.name
+    scene_timing(scene, cell.steps, cell.period, float(cell.times[0]))
+
+    box_object(scene, "Workspace", "workspace", cell.grid.origin, cell.grid.max_corner, coll)
+    for i, mesh in enumerate(cell.static):
+        obj = mesh_object(scene, mesh.name, "static", mesh.vertices, mesh.faces, coll)
+        obj["camplace_order"] = i
+    for i, vol in enumerate(cell.mount_volumes):
+        obj = box_object(scene, f"Mount {vol.name}", "mount", vol.min, vol.max, coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = vol.name
+        obj["camplace_spacing"] = float(vol.spacing)
+    for i, plane in enumerate(cell.access_planes):
+        obj = plane_object(scene, f"Access {plane.name}", plane.point, plane.normal, plane.l_max, collection=coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = plane.name
+    for i, zone in enumerate(cell.worker_zones):
+        obj = box_object(scene, f"Zone {zone.name}", "worker_zone", zone.min, zone.max, coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = zone.name
+        obj["camplace_l_max"] = float(zone.l_max)
+    for i, (body, mats) in enumerate(zip(cell.hazards, motions)):
+        obj = mesh_object(scene, body.name, "hazard", body.vertices[0], body.faces, coll)
+        obj["camplace_order"] = i
+        obj.rotation_mode = "QUATERNION"
+        for t, m in enumerate(mats):
+            obj.matrix_world = Matrix(m.tolist())
+            obj.keyframe_insert("location", frame=1 + t)
+            obj.keyframe_insert("rotation_quaternion", frame=1 + t)
+        _linear(obj)
+    scene.frame_set(1)
+    return cell
+
+
+def _linear(obj):
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return
+    try:
+        curves = ad.action.fcurves
+    except AttributeError:   # Blender 5 layered actions
+        from bpy_extras import anim_utils
+        curves = anim_utils.action_get_channelbag_for_slot(ad.action, ad.action_slot).fcurves
+    for fc in curves:
+        for kp in fc.keyframe_points:
+            kp.interpolation = "LINEAR"
+
+
+# --------------------------------------------------------------------------------------------
+# results
+
+def pixel_aspect(model):
+    """(pixel_aspect_x, pixel_aspect_y) ≥ 1 so that tan(v/2)/tan(h/2) = (H·pa_y)/(W·pa_x)."""
+    ratio = model.tan_half_v / model.tan_half_h * model.width / model.height   # pa_y / pa_x
+    return (1.0, ratio) if ratio >= 1.0 else (1.0 / ratio, 1.0)
+
+
+def clear_results(scene):
+    """Remove CamPlace's own result cameras (never user objects in the collection)."""
+    coll = bpy.data.collections.get(RESULTS)
+    if coll is None:
+        return
+    for obj in list(coll.objects):
+        if obj.get("camplace_role") == RESULT_ROLE:
+            data = obj.data
+            bpy.data.objects.remove(obj, do_unlink=True)
+            if data is not None and data.users == 0:
+                bpy.data.cameras.remove(data)
+
+
+def write_plan(scene, cell, plan):
+    """Cameras of a plan into "CamPlace Results", render settings matching the model, results list."""
+    clear_results(scene)
+    coll = _collection(scene, RESULTS)
+    model = cell.camera
+    scene.render.resolution_x, scene.render.resolution_y = model.width, model.height
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = pixel_aspect(model)
+    objs = []
+    for c in plan.cameras:
+        name = c.name.replace("_", " ") if c.name.startswith("CamPlace") else f"CamPlace {c.name}"
+        data = bpy.data.cameras.new(name)
+        data.sensor_fit = "HORIZONTAL"
+        data.angle_x = math.radians(model.hfov_deg)
+        data.clip_start = max(model.near, 1e-4)
+        data.clip_end = model.far
+        obj = bpy.data.objects.new(name, data)
+        obj.rotation_mode = "QUATERNION"
+        obj.location = tuple(c.pose.position)
+        obj.rotation_quaternion = Quaternion(c.pose.quaternion_wxyz())
+        obj["camplace_role"] = RESULT_ROLE
+        obj["camplace_gain"] = float(c.gain)
+        obj["camplace_coverage"] = float(c.coverage)
+        coll.objects.link(obj)
+        objs.append(obj)
+    write_results(scene, plan, [o.name for o in objs], "plan")
+    return objs
+
+
+def write_results(scene, plan, names, kind):
+    s = scene.camplace
+    s.results.clear()
+    for name, c in zip(names, plan.cameras):
+        item = s.results.add()
+        item.camera, item.gain, item.coverage = name, float(c.gain), float(c.coverage)
+    s.coverage = float(plan.coverage)
+    s.result_kind = kind
+
+
+# --------------------------------------------------------------------------------------------
+# importance visualisation
+
+IMPORTANCE = "CamPlace Importance"
+IMPORTANCE_ROLE = "importance"
+
+
+def importance_colours(x: np.ndarray) -> np.ndarray:
+    """White (0) → green (0.5) → red (1): RGBA (n, 4) for values x in [0, 1]."""
+    x = np.clip(np.asarray(x, float), 0.0, 1.0)[:, None]
+    white, green, red = np.array([1.0, 1.0, 1.0]), np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    rgb = np.where(x < 0.5, white + (green - white) * (2 * x), green + (red - green) * (2 * x - 1))
+    return np.hstack([rgb, np.ones((len(rgb), 1))])
+
+
+def clear_importance():
+    coll = bpy.data.collections.get(IMPORTANCE)
+    if coll is None:
+        return
+    for obj in list(coll.objects):
+        if obj.get("camplace_role") == IMPORTANCE_ROLE:
+            data = obj.data
+            bpy.data.objects.remove(obj, do_unlink=True)
+            if data is not None and data.users == 0:
+                bpy.data.meshes.remove(data)
+
+
+def _voxel_cubes(name, centres, size, values):
+    """One mesh of axis-aligned cubes (edge ``size`` m) at ``centres`` with a colour attribute."""
+    n = len(centres)
+    corners = np.array([(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * (size / 2)
+    verts = (centres[:, None, :] + corners[None]).reshape(-1, 3)
+    quads = np.array([(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)])
+    faces = (quads[None] + 8 * np.arange(n)[:, None, None]).reshape(-1, 4)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(verts))
+    mesh.vertices.foreach_set("co", verts.astype(np.float32).ravel())
+    mesh.loops.add(faces.size)
+    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", (4 * np.arange(len(faces))).astype(np.int32))
+    mesh.update()
+    attr = mesh.color_attributes.new("importance", "FLOAT_COLOR", "POINT")
+    attr.data.foreach_set("color", np.repeat(importance_colours(values), 8, axis=0).astype(np.float32).ravel())
+    mesh.color_attributes.active_color = attr
+    return mesh
+
+
+def _importance_material():
+    mat = bpy.data.materials.get(IMPORTANCE)
+    if mat is None:
+        mat = bpy.data.materials.new(IMPORTANCE)
+        with warnings.catch_warnings():   # deprecated in Blender 5 (always on there), needed before
+            warnings.simplefilter("ignore", DeprecationWarning)
+            mat.use_nodes = True
+        nodes = mat.node_tree.nodes
+        bsdf = next(n for n in nodes if n.type == "BSDF_PRINCIPLED")
+        attr = nodes.new("ShaderNodeAttribute")
+        attr.attribute_name = "importance"
+        mat.node_tree.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
+    return mat
+
+
+def write_importance(scene, cell, imp, frames):
+    """One object per step ("CamPlace Importance 003"), visible only during its step's frames.
+
+    Each holds a cube per voxel with importance > 0 at that step, coloured by importance / max over
+    the cycle (white → green → red) through the colour attribute "importance" (Solid view: Attribute
+    colour; the material "CamPlace Importance" shows it when rendering).
+    """
+    clear_importance()
+    coll = _collection(scene, IMPORTANCE)
+    k = imp.importance
+    peak = float(k.max()) or 1.0
+    mat = _importance_material()
+    objs = []
+    steps = k.shape[0]
+    frames = [float(f) for f in frames] + [float(scene.frame_end + 1)]
+    for t in range(steps):
+        flat = np.flatnonzero(k[t].reshape(-1) > 0)
+        mesh = _voxel_cubes(f"{IMPORTANCE} {t:03d}", cell.grid.centers_of(flat), cell.grid.voxel_size * 0.9,
+                            k[t].reshape(-1)[flat] / peak)
+        mesh.materials.append(mat)
+        obj = bpy.data.objects.new(f"{IMPORTANCE} {t:03d}", mesh)
+        obj["camplace_role"] = IMPORTANCE_ROLE
+        obj["camplace_step"] = t
+        obj.hide_select = True
+        coll.objects.link(obj)
+        for frame, hidden in ((float(scene.frame_start), t != 0), (frames[t], False), (frames[t + 1], True)):
+            if t == steps - 1 and frame == frames[t + 1]:
+                continue
+            obj.hide_viewport = obj.hide_render = hidden
+            obj.keyframe_insert("hide_viewport", frame=frame)
+            obj.keyframe_insert("hide_render", frame=frame)
+        objs.append(obj)
+    scene.frame_set(scene.frame_current)
+    return objs

@@ -1,0 +1,296 @@
+"""The CamPlace add-on inside Blender (bpy module): import-cell, plan, evaluate, CLI, errors.
+
+Registers the add-on straight from the source tree (``camplace_addon`` and ``core`` as top-level
+packages).  Works on the small 2-joint arm cell (tests/data/arm2_cell.toml: 0.1 m voxels, 12 steps).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bpy
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "tests" / "data" / "arm2_cell.toml"
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+import camplace_addon  # noqa: E402
+from camplace_addon import cli, compute, extract, scene_build  # noqa: E402
+from core import cli as core_cli  # noqa: E402
+from core.cellfile import load_cell  # noqa: E402
+
+
+@pytest.fixture(scope="module", autouse=True)
+def addon():
+    camplace_addon.register()
+    yield
+    camplace_addon.unregister()
+
+
+@pytest.fixture
+def arm2():
+    """A fresh scene holding the imported arm2 cell (the conftest resets the file per test)."""
+    compute.clear_cache()
+    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
+    return bpy.context.scene
+
+
+@pytest.fixture(scope="module")
+def core_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("core_plan")
+    assert core_cli.main(["plan", str(CELL), "--out", str(out), "--no-cache", "--quiet"]) == 0
+    return json.loads((out / "plan.json").read_text()), np.load(out / "importance.npz")
+
+
+def _results():
+    coll = bpy.data.collections.get(scene_build.RESULTS)
+    return [] if coll is None else sorted(coll.objects, key=lambda o: o.name)
+
+
+def _snapshot():
+    return sorted((o.name, tuple(round(v, 9) for v in o.matrix_world.translation)) for o in bpy.data.objects)
+
+
+def test_import_cell_creates_objects(arm2):
+    roles = {}
+    for obj in arm2.objects:
+        roles.setdefault(obj.get("camplace_role"), []).append(obj.get("camplace_name"))
+    assert roles["workspace"] == ["Workspace"]
+    assert sorted(roles["hazard"]) == ["arm", "base", "gripper", "post"]
+    assert roles["static"] == ["table"]
+    assert sorted(roles["mount"]) == ["front", "side"]
+    assert roles["access_plane"] == ["front"]
+    assert all(o.name.startswith("CamPlace ") for o in arm2.objects if o.get("camplace_role"))
+    assert (arm2.frame_start, arm2.frame_end) == (1, 12)
+    assert arm2.render.fps / arm2.render.fps_base == pytest.approx(2.0)
+    s = arm2.camplace
+    assert s.steps == 12 and s.voxel_size == pytest.approx(0.1) and s.camera_preset == "d435-depth"
+    assert s.max_cameras == 3 and s.target_coverage == pytest.approx(0.999)
+    # The keyframed rigid transforms reproduce the core's hazard vertices at every step.
+    core_cell = load_cell(CELL)
+    cell = extract.extract_workcell(bpy.context)
+    assert arm2.frame_current == 1
+    assert cell.grid == core_cell.grid
+    np.testing.assert_allclose(cell.times, core_cell.times, atol=1e-12)
+    for a, b in zip(core_cell.hazards, cell.hazards):
+        assert a.name == b.name
+        np.testing.assert_array_equal(a.faces, b.faces)
+        np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-6)
+    assert cell.mount_volumes == core_cell.mount_volumes
+    assert cell.access_planes == core_cell.access_planes
+
+
+def test_extraction_restores_frame(arm2):
+    arm2.frame_set(5)
+    extract.extract_workcell(bpy.context)
+    assert arm2.frame_current == 5
+
+
+def test_plan_creates_cameras_with_model_fov(arm2):
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    cams = _results()
+    assert 1 <= len(cams) <= 3
+    s = arm2.camplace
+    assert s.result_kind == "plan" and len(s.results) == len(cams)
+    assert s.coverage >= 0.999 and s.results[-1].coverage == pytest.approx(s.coverage)
+    model = extract.camera_model_from(s)
+    for cam in cams:
+        assert cam.type == "CAMERA" and cam.rotation_mode == "QUATERNION" and cam.name.startswith("CamPlace ")
+        frame = [tuple(v) for v in cam.data.view_frame(scene=arm2)]
+        x = max(abs(v[0]) for v in frame)
+        y = max(abs(v[1]) for v in frame)
+        z = abs(frame[0][2])
+        assert math.degrees(2 * math.atan(x / z)) == pytest.approx(model.hfov_deg, abs=1e-4)
+        assert math.degrees(2 * math.atan(y / z)) == pytest.approx(model.vfov_deg, abs=1e-4)
+
+
+def test_replan_replaces_only_camplace_objects(arm2):
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    first = [o.name for o in _results()]
+    user = bpy.data.objects.new("My Marker", None)
+    bpy.data.collections[scene_build.RESULTS].objects.link(user)
+    arm2.camplace.max_cameras = 1
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    names = [o.name for o in _results()]
+    assert "My Marker" in names
+    assert len([n for n in names if n != "My Marker"]) == 1 and names[0] == first[0]
+    assert compute.stats["hits"] >= 1   # the second plan reused the session's prepared state
+
+
+def test_blender_plan_matches_core_cli(arm2, core_plan, tmp_path):
+    ref, ref_npz = core_plan
+    blend = tmp_path / "arm2.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    out = tmp_path / "out"
+    assert cli.main(["plan", "--out", str(out)]) == 0
+    got = json.loads((out / "plan.json").read_text())
+    npz = np.load(out / "importance.npz")
+    assert got["format"] == "camplace.plan/1" and got["cell"]["source"] == f"blender:{blend}"
+    assert got["cell"]["grid"] == ref["cell"]["grid"] and got["times_s"] == ref["times_s"]
+    assert got["settings"] == ref["settings"] and got["camera_model"] == ref["camera_model"]
+    assert len(got["cameras"]) == len(ref["cameras"])
+    for a, b in zip(ref["cameras"], got["cameras"]):
+        np.testing.assert_allclose(b["position"], a["position"], atol=1e-6)
+        # Hazards pass through Blender's float32 (≤ 5e-7 m): mean voxel velocities and so
+        # importance, aim points and per-camera gains differ slightly (see docs/blender_addon.md).
+        np.testing.assert_allclose(b["quaternion_wxyz"], a["quaternion_wxyz"], atol=2e-3)
+        assert b["coverage"] == pytest.approx(a["coverage"], abs=1e-3)
+    assert got["coverage"] == pytest.approx(ref["coverage"], abs=1e-6)
+    for key in ("occupied", "static_occupied", "shape", "origin", "times"):
+        np.testing.assert_array_equal(npz[key], ref_npz[key])
+    np.testing.assert_allclose(npz["importance"], ref_npz["importance"], atol=0.01 * float(ref_npz["importance"].max()))
+
+
+def test_evaluate_selected_cameras(arm2):
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    planned = arm2.camplace.coverage
+    cams = _results()
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in cams)
+    assert bpy.ops.camplace.evaluate() == {"FINISHED"}
+    s = arm2.camplace
+    assert s.result_kind == "evaluation" and len(s.results) == len(cams)
+    assert s.coverage == pytest.approx(planned, abs=1e-6)
+
+
+@pytest.mark.parametrize("role", ["hazard", "mount"])
+def test_bad_input_reported_scene_unchanged(arm2, role):
+    for obj in list(arm2.objects):
+        if obj.get("camplace_role") == role:
+            bpy.data.objects.remove(obj, do_unlink=True)
+    arm2.frame_set(4)
+    before = _snapshot()
+    with pytest.raises(RuntimeError, match="no hazard" if role == "hazard" else "no mount volume") as info:
+        bpy.ops.camplace.plan()
+    assert "Traceback" not in str(info.value)
+    assert _snapshot() == before and arm2.frame_current == 4
+    assert bpy.data.collections.get(scene_build.RESULTS) is None
+
+
+def test_cli_empty_scene_fails_clearly(tmp_path, capsys):
+    assert bpy.data.filepath == ""
+    assert cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
+    assert "no .blend file is loaded" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    blend = tmp_path / "empty.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    assert cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
+    assert "no CamPlace workspace" in capsys.readouterr().err
+
+
+def test_cli_import_cell_then_plan_and_evaluate(tmp_path):
+    blend = tmp_path / "arm2.blend"
+    assert cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    out = tmp_path / "plan"
+    saved = tmp_path / "planned.blend"
+    assert cli.main(["plan", "--max-cameras", "2", "--out", str(out), "--save", str(saved)]) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    assert len(doc["cameras"]) <= 2 and saved.is_file()
+    assert cli.main(["evaluate", "--cameras", str(out / "plan.json"), "--out", str(tmp_path / "ev")]) == 0
+    ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    assert ev["coverage"] == pytest.approx(doc["coverage"], abs=1e-6)
+
+
+def test_threaded_job_progress_and_cancel(arm2):
+    cell = extract.extract_workcell(bpy.context)
+    job = compute.Job(lambda progress: compute.run_plan(cell, progress)).start().join(300)
+    assert job.done and job.error is None and job.fraction > 0
+    compute.clear_cache()
+    job = compute.Job(lambda progress: compute.run_plan(cell, progress))
+    job.cancel()
+    job.start().join(300)
+    from core.errors import Cancelled
+    assert isinstance(job.error, Cancelled)
+
+
+def test_compute_importance_objects_follow_timeline(arm2, core_plan):
+    _, ref_npz = core_plan
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
+    coll = bpy.data.collections["CamPlace Importance"]
+    objs = sorted(coll.objects, key=lambda o: o["camplace_step"])
+    assert len(objs) == 12
+    from core.planner import importance_for
+    imp = importance_for(compute.prepared_for(extract.extract_workcell(bpy.context)))
+    for t, obj in enumerate(objs):
+        assert len(obj.data.vertices) == 8 * int((imp.importance[t] > 0).sum()) > 0
+        assert len(obj.data.polygons) == 6 * int((imp.importance[t] > 0).sum())
+        assert "importance" in obj.data.color_attributes
+    # Blender's map is the core's up to float32 hazards (see test_blender_plan_matches_core_cli).
+    assert abs(int((imp.importance > 0).sum()) - int((ref_npz["importance"] > 0).sum())) <= 0.02 * (ref_npz["importance"] > 0).sum()
+    for frame in (1, 4, 12):
+        arm2.frame_set(frame)
+        shown = [o["camplace_step"] for o in objs if not o.hide_viewport]
+        assert shown == [frame - 1]
+    colours = np.empty(len(objs[0].data.vertices) * 4, np.float32)
+    objs[0].data.color_attributes["importance"].data.foreach_get("color", colours)
+    assert colours.reshape(-1, 4)[:, :3].max() <= 1.0 and (colours.reshape(-1, 4)[:, 0] >= 0).all()
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}   # re-run replaces, no duplicates
+    assert len(bpy.data.collections["CamPlace Importance"].objects) == 12
+
+
+def test_helper_operators_create_and_tag_objects():
+    scene = bpy.context.scene
+    for op, role in ((bpy.ops.camplace.add_workspace, "workspace"), (bpy.ops.camplace.add_mount_volume, "mount"),
+                     (bpy.ops.camplace.add_access_plane, "access_plane"), (bpy.ops.camplace.add_worker_zone, "worker_zone")):
+        assert op() == {"FINISHED"}
+        made = [o for o in scene.objects if o.get("camplace_role") == role]
+        assert len(made) == 1 and made[0].name.startswith("CamPlace ") and made[0].display_type == "WIRE"
+    cube = scene.objects["Cube"]
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj is cube)
+    assert bpy.ops.camplace.mark_hazard() == {"FINISHED"} and cube["camplace_role"] == "hazard"
+    assert bpy.ops.camplace.mark_static() == {"FINISHED"} and cube["camplace_role"] == "static"
+
+
+def test_hand_built_scene_plans():
+    """A scene made with the helper operators and an animated user mesh (not import-cell)."""
+    scene = bpy.context.scene
+    scene.camplace.voxel_size, scene.camplace.steps, scene.camplace.candidate_spacing = 0.2, 4, 0.5
+    scene.frame_start, scene.frame_end = 1, 8
+    cube = scene.objects["Cube"]
+    cube.scale = (0.2, 0.2, 0.2)
+    cube["camplace_role"] = "hazard"
+    for f, x in ((1, -0.5), (5, 0.5), (9, -0.5)):
+        cube.location = (x, 0.0, 0.5)
+        cube.keyframe_insert("location", frame=f)
+    scene.frame_set(1)
+    ws = scene_build.box_object(scene, "Workspace", "workspace", (-1.2, -1.2, 0.0), (1.2, 1.2, 1.2))
+    scene_build.box_object(scene, "Mount", "mount", (-0.5, -2.0, 1.5), (0.5, -1.8, 1.6))
+    cell = extract.extract_workcell(bpy.context)
+    assert cell.steps == 4 and cell.period == pytest.approx(8 / 24) and ws.name == "CamPlace Workspace"
+    np.testing.assert_allclose(cell.hazards[0].vertices[:, :, 0].mean(axis=1), [-0.5, 0.0, 0.5, 0.0], atol=1e-6)
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert len(_results()) >= 1 and scene.camplace.coverage > 0
+
+
+def test_topology_change_is_a_clear_error():
+    scene = bpy.context.scene
+    cube = scene.objects["Cube"]
+    cube["camplace_role"] = "hazard"
+    mod = cube.modifiers.new("sub", "SUBSURF")
+    mod.levels = 0
+    mod.keyframe_insert("levels", frame=1)
+    mod.levels = 1
+    mod.keyframe_insert("levels", frame=100)
+    scene_build.box_object(scene, "Workspace", "workspace", (-2, -2, -2), (2, 2, 2))
+    scene_build.box_object(scene, "Mount", "mount", (-0.5, -3.0, 1.5), (0.5, -2.8, 1.6))
+    scene.camplace.steps = 4
+    with pytest.raises(Exception, match="topology changes"):
+        extract.extract_workcell(bpy.context)
+    assert scene.frame_current == 1
+
+
+def test_panel_icons_exist():
+    icons = set(bpy.types.UILayout.bl_rna.functions["operator"].parameters["icon"].enum_items.keys())
+    import re
+    source = (REPO / "camplace_addon" / "panels.py").read_text()
+    used = set(re.findall(r'icon="([A-Z_0-9]+)"', source))
+    assert used and used <= icons, used - icons
