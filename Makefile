@@ -31,7 +31,13 @@ bench: $(STAMP)
 
 include mk/blender.mk
 
-test: test-core
+.PHONY: blender-real-addon-check
+blender-real-addon-check: blender-chroot extension
+	tests/blender/real_addon_check.sh
+
+# Core + CLI + UR3 cell, the add-on in the bpy module (Blender 5.0.1), and a real
+# Blender 4.3 binary in a Debian trixie chroot (needs root; cached in /var/cache/camplace).
+test: test-core test-blender blender-real-check blender-real-addon-check
 
 clean: clean-blender
 	rm -rf out
