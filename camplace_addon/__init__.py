@@ -9,9 +9,9 @@ referenced by others (property groups) come first.
 
 import bpy
 
-from . import cli, ops, panels, props
+from . import cli, ops, panels, props, render, robot
 
-_MODULES = (props, ops, panels, cli)
+_MODULES = (props, ops, render, robot, panels, cli)
 
 CLASSES = tuple(cls for module in _MODULES for cls in module.CLASSES)
 

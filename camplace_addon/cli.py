@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``blender -b [cell.blend] --command camplace <plan|evaluate|import-cell> ...``
+"""``blender -b [cell.blend] --command camplace <plan|evaluate|import-cell|render> ...``
 
 Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 internal error.
 
@@ -7,6 +7,8 @@ Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 inter
   plan.json and importance.npz (``core.export``; ``cell.source = "blender:<file>"``).
 - ``evaluate --cameras FILE [--out DIR]``: coverage of a plan.json or JSON list of poses.
 - ``import-cell CELL.toml --save FILE.blend``: the cell as a ready Blender scene.
+- ``render --out IMAGE.png [--view importance|coverage] [--resolution 960x540] [--camera NAME]``:
+  a presentation image (``render.render_image``); the .blend is not changed.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import traceback
 
 import bpy
 
-from . import compute, extract, scene_build
+from . import compute, extract, render, scene_build
 from ._core import core
 
 _HANDLE = None
@@ -39,6 +41,11 @@ def _parser():
     p = sub.add_parser("import-cell", help="build a Blender scene from a cell.toml")
     p.add_argument("cell")
     p.add_argument("--save", required=True)
+    p = sub.add_parser("render", help="render a presentation image of the loaded .blend")
+    p.add_argument("--out", required=True, help="PNG file")
+    p.add_argument("--view", choices=("importance", "coverage"), default="importance")
+    p.add_argument("--resolution", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
+    p.add_argument("--camera", help="render from this camera object (default: frame the workspace)")
     return ap
 
 
@@ -94,6 +101,14 @@ def cmd_import_cell(args, context):
     return 0
 
 
+def cmd_render(args, context):
+    size = render.parse_resolution(args.resolution)
+    _loaded_cell(context)   # clear errors for a missing file / workspace
+    out = render.render_image(context, args.out, args.view, size, args.camera)
+    print(f"camplace: {args.view} image written to {out}")
+    return 0
+
+
 def main(argv, context=None) -> int:
     context = context or bpy.context
     CellError, Cancelled = core("errors").CellError, core("errors").Cancelled
@@ -105,7 +120,8 @@ def main(argv, context=None) -> int:
         print(f"camplace: error: {exc}", file=sys.stderr)
         return 2
     try:
-        return {"plan": cmd_plan, "evaluate": cmd_evaluate, "import-cell": cmd_import_cell}[args.command](args, context)
+        return {"plan": cmd_plan, "evaluate": cmd_evaluate, "import-cell": cmd_import_cell,
+                "render": cmd_render}[args.command](args, context)
     except CellError as exc:
         print(f"camplace: error: {exc}", file=sys.stderr)
         return 2

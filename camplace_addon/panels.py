@@ -66,4 +66,41 @@ class CAMPLACE_PT_results(_Panel, bpy.types.Panel):
                 layout.label(text=f"{r.camera}: +{100 * r.gain:.2f}% → {100 * r.coverage:.2f}%")
 
 
-CLASSES = (CAMPLACE_PT_main, CAMPLACE_PT_settings, CAMPLACE_PT_results)
+class CAMPLACE_PT_robot(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_robot"
+    bl_label = "Robot"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        from . import robot
+        layout = self.layout
+        layout.operator("camplace.import_urdf", icon="IMPORT")
+        root = robot.active_root(context)
+        if root is None:
+            layout.label(text="No CamPlace robot in the scene")
+            return
+        layout.label(text=root.name, icon="ARMATURE_DATA")
+        col = layout.column(align=True)
+        for name in root.get("camplace_joints", []):
+            col.prop(root, f'["{name}"]', text=f"{name} (°)")
+        col = layout.column(align=True)
+        col.operator("camplace.apply_joints", icon="POSE_HLT")
+        col.operator("camplace.add_waypoint", icon="KEYFRAME")
+        col.operator("camplace.animate_cycle", icon="PLAY")
+        for w in sorted((w for w in context.scene.camplace.waypoints if w.robot == root.name), key=lambda w: w.frame):
+            values = ", ".join(f"{j.value:.1f}" for j in w.joints)
+            layout.label(text=f"frame {w.frame}: {values}")
+
+
+class CAMPLACE_PT_images(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_images"
+    bl_label = "Images"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
+        col.operator("camplace.render", text="Render Importance", icon="RENDER_STILL").view = "importance"
+        col.operator("camplace.render", text="Render Coverage", icon="RENDER_STILL").view = "coverage"
+
+
+CLASSES = (CAMPLACE_PT_main, CAMPLACE_PT_settings, CAMPLACE_PT_results, CAMPLACE_PT_robot, CAMPLACE_PT_images)

@@ -31,6 +31,20 @@ class CamPlaceResult(bpy.types.PropertyGroup):
     coverage: FloatProperty(name="Coverage", description="Cumulative coverage c_rel after this camera", subtype="FACTOR")
 
 
+class CamPlaceJointValue(bpy.types.PropertyGroup):
+    """One joint value of a waypoint (``name`` = the URDF joint name)."""
+
+    value: FloatProperty(name="Value", description="Joint value in degrees")
+
+
+class CamPlaceWaypoint(bpy.types.PropertyGroup):
+    """A stored robot configuration at a frame (CamPlace ▸ Robot ▸ Add Waypoint)."""
+
+    robot: StringProperty(name="Robot", description="Name of the robot root empty")
+    frame: IntProperty(name="Frame")
+    joints: CollectionProperty(type=CamPlaceJointValue)
+
+
 class CamPlaceSettings(bpy.types.PropertyGroup):
     """Planner settings of one scene (``bpy.context.scene.camplace``)."""
 
@@ -65,9 +79,10 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan or evaluation",
                             subtype="FACTOR", default=0.0)
     result_kind: StringProperty(name="Result", description="'plan' or 'evaluation' (empty: none yet)")
+    waypoints: CollectionProperty(type=CamPlaceWaypoint)
 
 
-CLASSES = (CamPlaceResult, CamPlaceSettings)
+CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceSettings)
 
 
 def register_extra() -> None:

@@ -294,3 +294,144 @@ def test_panel_icons_exist():
     source = (REPO / "camplace_addon" / "panels.py").read_text()
     used = set(re.findall(r'icon="([A-Z_0-9]+)"', source))
     assert used and used <= icons, used - icons
+
+
+# --------------------------------------------------------------------------------------------
+# presentation images
+
+def _scene_state(scene):
+    r = scene.render
+    return (sorted(o.name for o in bpy.data.objects), sorted(bpy.data.meshes.keys()), sorted(bpy.data.cameras.keys()),
+            sorted(bpy.data.materials.keys()), scene.camera.name if scene.camera else None,
+            (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y),
+            r.engine, r.filepath, r.image_settings.file_format, scene.frame_current,
+            sorted(o.name for o in scene.objects if o.hide_render))
+
+
+def _image_pixels(path):
+    img = bpy.data.images.load(str(path))
+    try:
+        size = tuple(img.size)
+        px = np.array(img.pixels[:], np.float32).reshape(size[1], size[0], -1)
+    finally:
+        bpy.data.images.remove(img)
+    return size, px
+
+
+@pytest.mark.parametrize("view", ["importance", "coverage"])
+def test_render_image_after_plan(arm2, tmp_path, view):
+    bpy.data.objects.remove(bpy.data.objects["Cube"])   # the factory cube would hide the cell
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    arm2.frame_set(4)
+    before = _scene_state(arm2)
+    out = tmp_path / f"{view}.png"
+    assert bpy.ops.camplace.render(filepath=str(out), view=view, width=160, height=90) == {"FINISHED"}
+    assert out.is_file()
+    size, px = _image_pixels(out)
+    assert size == (160, 90) and float(px[..., :3].std()) > 0
+    if view == "coverage":   # the plan covers everything: green voxels, no red ones
+        rgb = px[..., :3].reshape(-1, 3)
+        assert ((rgb[:, 1] > rgb[:, 0] + 0.2) & (rgb[:, 1] > rgb[:, 2] + 0.2)).any()
+    assert _scene_state(arm2) == before
+
+
+def test_render_uses_existing_importance_objects_and_named_camera(arm2, tmp_path):
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
+    before = _scene_state(arm2)
+    out = tmp_path / "imp.png"
+    assert bpy.ops.camplace.render(filepath=str(out), view="importance", width=64, height=48, camera="Camera") == {"FINISHED"}
+    size, px = _image_pixels(out)
+    assert size == (64, 48) and float(px.std()) > 0
+    assert _scene_state(arm2) == before
+
+
+def test_cli_render(tmp_path, capsys):
+    blend = tmp_path / "arm2.blend"
+    assert cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    scene = bpy.context.scene
+    before = _scene_state(scene)
+    out = tmp_path / "img.png"
+    assert cli.main(["render", "--out", str(out), "--resolution", "120x80"]) == 0
+    assert _image_pixels(out)[0] == (120, 80) and _scene_state(scene) == before
+    # coverage needs result cameras: a clear error, no file
+    assert cli.main(["render", "--out", str(tmp_path / "c.png"), "--view", "coverage", "--resolution", "120x80"]) == 2
+    assert "plan first" in capsys.readouterr().err and not (tmp_path / "c.png").exists()
+    assert cli.main(["render", "--out", str(out), "--resolution", "big"]) == 2
+    assert _scene_state(scene) == before
+
+
+# --------------------------------------------------------------------------------------------
+# URDF robots
+
+URDF = REPO / "tests" / "data" / "arm2.urdf"
+
+
+def test_import_urdf_waypoints_animation_and_plan():
+    from core import robot as core_robot
+    scene = bpy.context.scene
+    bpy.data.objects.remove(bpy.data.objects["Cube"])
+    scene.frame_start, scene.frame_end = 1, 12
+    assert bpy.ops.camplace.import_urdf(filepath=str(URDF)) == {"FINISHED"}
+    root = bpy.data.objects["CamPlace Robot arm2"]
+    links = {o["camplace_link"]: o for o in bpy.data.objects if "camplace_link" in o}
+    assert sorted(links) == ["arm", "base", "post"]
+    assert all(o["camplace_role"] == "hazard" and o.parent is None for o in links.values())
+    assert list(root["camplace_joints"]) == ["pan", "lift"]
+    assert root.id_properties_ui("lift").as_dict()["max"] == pytest.approx(math.degrees(1.6))
+    robot = core_robot.load_urdf(URDF)
+
+    def fk_world(q_rad, frame_index=0):
+        fk = core_robot.link_transforms(robot, ["pan", "lift"], np.atleast_2d(q_rad), sorted(links))
+        return {k: np.array(root.matrix_world) @ v[frame_index] for k, v in fk.items()}
+
+    # apply joints from the properties
+    root["pan"], root["lift"] = 30.0, -20.0
+    assert bpy.ops.camplace.apply_joints() == {"FINISHED"}
+    want = fk_world(np.radians([30.0, -20.0]))
+    for k, obj in links.items():
+        np.testing.assert_allclose(np.array(obj.matrix_world), want[k], atol=1e-5)
+    # two waypoints, animate, compare a middle frame with the core's interpolation + FK
+    scene.frame_set(1)
+    root["pan"], root["lift"] = 0.0, 0.0
+    assert bpy.ops.camplace.add_waypoint() == {"FINISHED"}
+    scene.frame_set(6)
+    root["pan"], root["lift"] = 90.0, -45.0
+    assert bpy.ops.camplace.add_waypoint() == {"FINISHED"}
+    assert bpy.ops.camplace.add_waypoint() == {"FINISHED"}   # same frame: replaced
+    assert len(scene.camplace.waypoints) == 2
+    assert bpy.ops.camplace.animate_cycle() == {"FINISHED"}
+    spec = core_robot.RobotSpec(urdf=str(URDF), joints=("pan", "lift"), waypoint_times=(1.0, 6.0),
+                                waypoints=((0.0, 0.0), tuple(np.radians([90.0, -45.0]))), period=12.0)
+    for frame in (4, 9):
+        scene.frame_set(frame)
+        q = core_robot.interpolate(spec, np.array([float(frame)]))[0]
+        assert 0 < q[0] < math.radians(90)
+        want = fk_world(q)
+        for k, obj in links.items():
+            np.testing.assert_allclose(np.array(obj.matrix_world), want[k], atol=1e-5)
+    # a plan on a scene made from it with the helper operators
+    scene.camplace.voxel_size, scene.camplace.steps, scene.camplace.max_cameras = 0.1, 6, 2
+    scene.cursor.location = (0.0, 0.0, 0.5)
+    assert bpy.ops.camplace.add_workspace() == {"FINISHED"}
+    scene.cursor.location = (0.0, -1.2, 1.2)
+    assert bpy.ops.camplace.add_mount_volume() == {"FINISHED"}
+    cell = extract.extract_workcell(bpy.context)
+    assert sorted(h.name for h in cell.hazards) == ["arm2 arm", "arm2 base", "arm2 post"]
+    compute.clear_cache()
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert len(_results()) >= 1 and scene.camplace.coverage > 0
+
+
+@pytest.mark.parametrize("bad", ["missing_mesh", "malformed"])
+def test_import_urdf_errors_leave_scene_unchanged(tmp_path, bad):
+    path = tmp_path / "bad.urdf"
+    if bad == "missing_mesh":
+        path.write_text(URDF.read_text().replace('<box size="0.4 0.06 0.06"/>', '<mesh filename="meshes/nothere.stl"/>'))
+    else:
+        path.write_text("<robot name='x'><link name='a'>")
+    before = _snapshot(), sorted(bpy.data.collections.keys()), sorted(bpy.data.meshes.keys())
+    with pytest.raises(RuntimeError, match="nothere.stl' not found" if bad == "missing_mesh" else "not a valid URDF") as info:
+        bpy.ops.camplace.import_urdf(filepath=str(path))
+    assert "Traceback" not in str(info.value)
+    assert (_snapshot(), sorted(bpy.data.collections.keys()), sorted(bpy.data.meshes.keys())) == before
