@@ -98,8 +98,10 @@ def active_root(context):
     roots = robot_roots(context.scene)
     if obj is not None and obj in roots:
         return obj
-    if obj is not None and obj.get("camplace_robot") in bpy.data.objects:
-        return bpy.data.objects[obj["camplace_robot"]]
+    owner = obj.get("camplace_robot") if obj is not None else None
+    # A plain object has no such property (None), which bpy collections refuse as a key.
+    if isinstance(owner, str) and owner in bpy.data.objects:
+        return bpy.data.objects[owner]
     return roots[0] if roots else None
 
 

@@ -288,6 +288,15 @@ def test_topology_change_is_a_clear_error():
     assert scene.frame_current == 1
 
 
+def test_active_robot_with_a_plain_active_object():
+    """The Robot panel draws with an ordinary object active (seen failing in Blender 4.3's GUI)."""
+    from camplace_addon import robot
+
+    bpy.ops.mesh.primitive_cube_add()
+    assert bpy.context.active_object.get("camplace_robot") is None
+    assert robot.active_root(bpy.context) is None
+
+
 def test_panel_icons_exist():
     icons = set(bpy.types.UILayout.bl_rna.functions["operator"].parameters["icon"].enum_items.keys())
     import re
