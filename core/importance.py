@@ -65,20 +65,51 @@ def kernel_grid(radius: float, voxel_size: float):
     return vec, np.linalg.norm(vec, axis=-1)
 
 
-def convolve(fields: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """``out[p] = Σ_o fields[o] · kernel[p − o]`` over the grid (zero outside), per leading index.
+def _fft_size(n: int) -> int:
+    """Smallest 5-smooth integer >= n (FFTs of such sizes are fast, and far smaller than 2^k)."""
+    m = n
+    while True:
+        k = m
+        for f in (2, 3, 5):
+            while k % f == 0:
+                k //= f
+        if k == 1:
+            return m
+        m += 1
 
-    ``fields`` is (..., nx, ny, nz); ``kernel`` (2R+1,)*3 is centred on offset 0.
+
+def convolve_sum(terms) -> np.ndarray:
+    """``Σ_i (fields_i ⊛ kernel_i)``: ``out[p] = Σ_i Σ_o fields_i[o] · kernel_i[p − o]`` over the grid.
+
+    ``terms`` is a list of (fields (..., nx, ny, nz), kernel (2R+1,)*3 centred on offset 0); all
+    fields have the same shape and all kernels the same size. The sum is formed in the
+    frequency domain, so the whole sum costs one inverse FFT.
     """
-    shape = fields.shape[-3:]
-    ks = kernel.shape
-    full = tuple(shape[a] + ks[a] - 1 for a in range(3))
-    fft_shape = tuple(int(2 ** np.ceil(np.log2(n))) if n > 32 else n for n in full)
-    spec = np.fft.rfftn(fields, s=fft_shape, axes=(-3, -2, -1))
-    spec *= np.fft.rfftn(kernel, s=fft_shape)
+    fields0, kernel0 = terms[0]
+    shape = fields0.shape[-3:]
+    ks = kernel0.shape
+    fft_shape = tuple(_fft_size(shape[a] + ks[a] - 1) for a in range(3))
+    spec = None
+    for fields, kernel in terms:
+        part = np.fft.rfftn(fields, s=fft_shape, axes=(-3, -2, -1))
+        part *= np.fft.rfftn(kernel, s=fft_shape)
+        spec = part if spec is None else spec + part
     out = np.fft.irfftn(spec, s=fft_shape, axes=(-3, -2, -1))
     r = [k // 2 for k in ks]
     return out[..., r[0]:r[0] + shape[0], r[1]:r[1] + shape[1], r[2]:r[2] + shape[2]]
+
+
+def convolve(fields: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``out[p] = Σ_o fields[o] · kernel[p − o]`` over the grid (zero outside), per leading index."""
+    return convolve_sum([(fields, kernel)])
+
+
+def _clean(values: np.ndarray) -> np.ndarray:
+    """Drop FFT round-off: the exact sums are ≥ 0 and, where non-zero, far above 1e-9 of the peak."""
+    peak = float(values.max()) if values.size else 0.0
+    values[values < 1e-9 * peak] = 0.0
+    np.maximum(values, 0.0, out=values)
+    return values
 
 
 def within_distance(occupied: np.ndarray, radius: float, voxel_size: float) -> np.ndarray:
@@ -95,8 +126,7 @@ def position_classification(occupied: np.ndarray, l_d: float, voxel_size: float)
     """Eq. 1: k^d(p) = Σ_i (L^d − ‖p − o_i‖) over obstacle voxels with ‖p − o_i‖ < L^d. (T, nx, ny, nz), m."""
     _, dist = kernel_grid(l_d, voxel_size)
     kernel = np.where(dist < l_d, l_d - dist, 0.0)
-    out = convolve(occupied.astype(float), kernel)
-    return np.where(within_distance(occupied, l_d, voxel_size), np.maximum(out, 0.0), 0.0)
+    return _clean(convolve(occupied.astype(float), kernel))
 
 
 def velocity_classification(occupied: np.ndarray, velocity: np.ndarray, l_v: float, voxel_size: float) -> np.ndarray:
@@ -108,13 +138,10 @@ def velocity_classification(occupied: np.ndarray, velocity: np.ndarray, l_v: flo
     inside = dist < l_v
     falloff = np.where(inside, l_v - dist, 0.0)
     speed = np.linalg.norm(velocity, axis=-1).astype(float)
-    out = 0.5 * convolve(speed, falloff)
     with np.errstate(invalid="ignore", divide="ignore"):
         unit = np.where(dist[..., None] > 0, vec / dist[..., None], 0.0)
-    for c in range(3):
-        out += 0.5 * convolve(velocity[..., c].astype(float), unit[..., c] * falloff)
-    moving = occupied & (speed > 0)
-    return np.where(within_distance(moving, l_v, voxel_size), np.maximum(out, 0.0), 0.0)
+    terms = [(speed, 0.5 * falloff)] + [(velocity[..., c].astype(float), 0.5 * unit[..., c] * falloff) for c in range(3)]
+    return _clean(convolve_sum(terms))
 
 
 def plane_weight(centers: np.ndarray, plane: AccessPlane) -> np.ndarray:
@@ -162,8 +189,7 @@ def _speed_proximity_fn(inputs: ClassificationInput, params: dict) -> np.ndarray
     _, dist = kernel_grid(length, inputs.grid.voxel_size)
     kernel = np.where(dist < length, (length - dist) / length, 0.0)
     energy = np.sum(occ.velocity.astype(float) ** 2, axis=-1)
-    out = convolve(energy, kernel)
-    return np.where(within_distance(occ.occupied & (energy > 0), length, inputs.grid.voxel_size), np.maximum(out, 0.0), 0.0)
+    return _clean(convolve(energy, kernel))
 
 
 def builtin_registry() -> dict:
@@ -236,6 +262,5 @@ def compute_importance(cell: Workcell, occupancy: Occupancy, registry=None, para
     total[:, occupancy.static_occupied] = 0.0
     # FFT round-off leaves values ~1e-17 where the exact sum is 0 (e.g. straight behind a
     # moving voxel in eq. 2); they would count as "important" voxels, so drop them.
-    peak = float(total.max()) if total.size else 0.0
-    total[total < 1e-9 * peak] = 0.0
+    _clean(total)
     return ImportanceMap(total.astype(np.float32), fw.astype(np.float32))

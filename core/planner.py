@@ -152,24 +152,28 @@ def _seen(prepared: Prepared, poses, rows=None, progress=None) -> np.ndarray:
     return seen_embree(cell, prepared.support, table, rows, poses)
 
 
-def _frustum_rows(cell: Workcell, poses, valid, points: np.ndarray, chunk: int = 128) -> np.ndarray:
-    """Bool (P, n): frustum test of many poses at once (vectorised :func:`in_frustum`)."""
-    model = cell.camera
+def _frustum_rows(cell: Workcell, poses, valid, points: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """Bool (P, n): frustum test of many poses at once (:func:`in_frustum`, as matrix products)."""
     out = np.zeros((len(poses), len(points)), bool)
-    idx = np.nonzero(valid)[0]
-    for start in range(0, len(idx), chunk):
-        rows = idx[start:start + chunk]
-        pos = np.array([poses[r].position for r in rows])
-        fwd = np.array([poses[r].forward for r in rows])
-        up = np.array([poses[r].up for r in rows])
-        right = np.cross(fwd, up)
-        d = points[None, :, :] - pos[:, None, :]
-        depth = np.einsum("pnk,pk->pn", d, fwd)
-        x = np.abs(np.einsum("pnk,pk->pn", d, right))
-        y = np.abs(np.einsum("pnk,pk->pn", d, up))
-        out[rows] = ((depth >= model.near) & (depth <= model.far)
-                     & (x <= depth * model.tan_half_h) & (y <= depth * model.tan_half_v))
+    rows = np.nonzero(valid)[0]
+    # Chunks of rows keep the temporaries in cache; one (P, n) float array per term is slow.
+    for start in range(0, len(rows), chunk):
+        part = rows[start:start + chunk]
+        out[part] = _frustum_block(cell.camera, [poses[r] for r in part], points)
     return out
+
+
+def _frustum_block(model, poses, points: np.ndarray) -> np.ndarray:
+    pos = np.array([p.position for p in poses])
+    fwd = np.array([p.forward for p in poses])
+    up = np.array([p.up for p in poses])
+    right = np.cross(fwd, up)
+    # (p − c)·a = p·a − c·a for every axis a: three (P, n) products instead of (P, n, 3) arrays.
+    depth = fwd @ points.T - np.sum(pos * fwd, axis=1)[:, None]
+    x = np.abs(right @ points.T - np.sum(pos * right, axis=1)[:, None])
+    y = np.abs(up @ points.T - np.sum(pos * up, axis=1)[:, None])
+    return ((depth >= model.near) & (depth <= model.far)
+            & (x <= depth * model.tan_half_h) & (y <= depth * model.tan_half_v))
 
 
 def _scores_embree(prepared: Prepared, poses, valid, weights) -> np.ndarray:
@@ -183,8 +187,12 @@ def _scores_embree(prepared: Prepared, poses, valid, weights) -> np.ndarray:
         live = np.nonzero(w > 0)[0]
         if len(live) == 0:
             continue
-        mask = table.step_mask(t, sl.stop - sl.start)[:, live] & frus[:, support.pair_union[sl][live]]
-        scores += mask @ w[live]
+        # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
+        live_bytes = np.unique(live >> 3)
+        bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)
+        col = np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)
+        mask = bits[:, col] & frus[:, support.pair_union[sl][live]]
+        scores += mask.astype(np.float32) @ w[live].astype(np.float32)
     return scores
 
 
