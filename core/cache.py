@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from .occupancy import Occupancy
-from .visibility import OcclusionTable
+from .visibility import OcclusionTable, Support
 
-FORMAT = "camplace.cache/1"
+FORMAT = "camplace.cache/2"
 
 
 def geometry_key(cell, candidates: np.ndarray, radius: float) -> str:
@@ -40,7 +40,7 @@ def geometry_key(cell, candidates: np.ndarray, radius: float) -> str:
 
 
 def load(cache_dir: Path, key: str):
-    """(Occupancy, OcclusionTable | None, radius) from the cache, or None on a miss."""
+    """(Occupancy, OcclusionTable | None, Support, radius) from the cache, or None on a miss."""
     path = Path(cache_dir) / f"{key}.npz"
     if not path.is_file():
         return None
@@ -55,12 +55,15 @@ def load(cache_dir: Path, key: str):
             if int(z["steps_with_table"]) > 0:
                 bits = tuple(z[f"bits_{t}"] for t in range(int(z["steps_with_table"])))
                 table = OcclusionTable(z["positions"], bits, float(z["far"]))
-            return occ, table, float(z["radius"])
+            support = Support(z["support_offsets"], z["support_voxels"], z["support_union"], z["support_pair_union"],
+                              float(z["radius"]))
+            return occ, table, support, float(z["radius"])
     except (OSError, KeyError, ValueError):
         return None   # a damaged cache entry is just a miss
 
 
-def store(cache_dir: Path, key: str, occupancy: Occupancy, table: OcclusionTable | None, radius: float) -> Path:
+def store(cache_dir: Path, key: str, occupancy: Occupancy, table: OcclusionTable | None, support: Support,
+          radius: float) -> Path:
     """Write one cache entry atomically; returns its path."""
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -69,6 +72,8 @@ def store(cache_dir: Path, key: str, occupancy: Occupancy, table: OcclusionTable
         "occupied": np.packbits(occupancy.occupied.reshape(-1)), "velocity": occupancy.velocity,
         "static_occupied": occupancy.static_occupied, "radius": np.array(radius),
         "steps_with_table": np.array(0 if table is None else len(table.bits)),
+        "support_offsets": support.offsets, "support_voxels": support.voxels,
+        "support_union": support.union, "support_pair_union": support.pair_union,
     }
     if table is not None:
         arrays.update({"positions": table.positions, "far": np.array(table.far)})
@@ -96,9 +101,9 @@ def prepare_with_cache(cell, cache_dir=None, progress=None, registry=None):
     radius = support_radius(cell.importance, registry)
     key = geometry_key(cell, candidates, radius)
     hit = load(cache_dir, key)
-    occupancy, table = (hit[0], hit[1]) if hit else (None, None)
-    prepared = prepare(cell, progress, registry, occupancy=occupancy, table=table)
+    occupancy, table, support = (hit[0], hit[1], hit[2]) if hit else (None, None, None)
+    prepared = prepare(cell, progress, registry, occupancy=occupancy, table=table, support=support)
     prepared.timings["cache"] = "hit" if hit and (table is not None or cell.planner.visibility == "paper") else "miss"
     if prepared.timings["cache"] == "miss" or (prepared.table is not None and table is None):
-        store(cache_dir, key, prepared.occupancy, prepared.table, radius)
+        store(cache_dir, key, prepared.occupancy, prepared.table, prepared.support, radius)
     return prepared

@@ -71,10 +71,11 @@ class Prepared:
 
 
 def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy | None = None,
-            table: OcclusionTable | None = None, radius: float | None = None) -> Prepared:
+            table: OcclusionTable | None = None, radius: float | None = None,
+            support: Support | None = None) -> Prepared:
     """Occupancy, support, candidates and (method ``embree``) the sight-line table.
 
-    ``occupancy``/``table`` may come from a cache; ``radius`` (m) widens the support so later
+    ``occupancy``/``table``/``support`` may come from a cache; ``radius`` (m) widens the support so later
     re-plans with larger thresholds can reuse it.
     """
     timings = {}
@@ -85,7 +86,8 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     timings["occupancy"] = time.perf_counter() - t0
     need = support_radius(cell.importance, registry)
     t0 = time.perf_counter()
-    support = build_support(cell.grid, occupancy, max(need, radius or 0.0))
+    if support is None or support.radius + 1e-12 < max(need, radius or 0.0):
+        support = build_support(cell.grid, occupancy, max(need, radius or 0.0))
     timings["support"] = time.perf_counter() - t0
     if support.pairs == 0:
         raise CellError("no voxel lies near the hazard: the robot never enters the grid; enlarge grid.min/max around it")

@@ -27,4 +27,4 @@ def apply(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Transform points (..., 3) by one 4×4 matrix, or by a stack (T, 4, 4) → (T, ..., 3)."""
     if matrix.ndim == 2:
         return points @ matrix[:3, :3].T + matrix[:3, 3]
-    return np.einsum("tij,vj->tvi", matrix[:, :3, :3], points) + matrix[:, None, :3, 3]
+    return np.matmul(points[None], np.transpose(matrix[:, :3, :3], (0, 2, 1))) + matrix[:, None, :3, 3]
