@@ -69,6 +69,19 @@ def _is_closed(vertices: np.ndarray, faces: np.ndarray) -> bool:
     return bool(np.all(counts == 2))
 
 
+def _nudge_inward(vertices, faces, face_ids, points, distance: float):
+    """Move surface points ``distance`` (m) against their face's outward normal, and a millionth
+    of the way to their face's centroid (so points on edges and corners leave the edge too)."""
+    tri = vertices[:, faces]                                      # (T, F, 3, 3)
+    centroid = tri.mean(axis=2)[:, face_ids]
+    normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+    # Signed volume tells whether the faces wind outward (positive) or inward.
+    volume = np.einsum("tfk,tfk->t", tri[:, :, 0], normal) / 6.0
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    unit = np.where(length > 0, normal / np.maximum(length, 1e-300), 0.0) * np.sign(volume)[:, None, None]
+    return points + 1e-6 * (centroid - points) - distance * unit[:, face_ids]
+
+
 def interior_lattice(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> np.ndarray:
     """Points (m, 3) of a cubic lattice of ``spacing`` inside a closed mesh (V, 3).
 
@@ -105,6 +118,10 @@ def hazard_material_points(body: HazardBody, spacing: float):
     surface = _points_from_barycentric(body.vertices, body.faces, face_ids, weights)
     if not _is_closed(body.vertices[0], body.faces):
         return surface
+    # A closed surface lying exactly on a voxel face (a table top at the grid's floor) would
+    # otherwise mark the free voxel on its far side, and float rounding would do so only at
+    # some points of the face; moving samples a hair inside the solid settles it.
+    surface = _nudge_inward(body.vertices, body.faces, face_ids, surface, 1e-4 * spacing)
     inner0 = interior_lattice(body.vertices[0], body.faces, spacing)
     if len(inner0) == 0:
         return surface

@@ -11,7 +11,7 @@ from core.importance import (access_weight, builtin_registry, compute_importance
 from core.occupancy import Occupancy, compute_occupancy
 from core.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
 
-from conftest import box_body, make_cell
+from conftest import box_body, box_mesh, make_cell
 
 
 def one_voxel(shape=(9, 9, 9), at=(4, 4, 4)):
@@ -116,3 +116,14 @@ def test_closed_mesh_fills_its_interior():
     occ = compute_occupancy(cell).occupied[0]
     assert occ[5, 5, 5] and occ[4, 4, 4]                   # centre voxels, far from the surface
     assert occ.sum() == 6 ** 3                             # x in [0.25, 0.75] touches voxels 2..7
+
+
+def test_solid_face_on_a_voxel_boundary_marks_only_its_own_side():
+    from core.occupancy import static_occupancy
+
+    grid = Grid.from_bounds((0, 0, 0), (1, 1, 1), 0.1)
+    below = box_mesh("floor", (0, 0, -0.5), (1, 1, 0.0))          # top face is the grid's floor
+    block = box_mesh("block", (0, 0, 0), (1, 1, 0.3))              # 0.3 / 0.1 rounds either way
+    assert static_occupancy(grid, [below]).sum() == 0
+    layers = static_occupancy(grid, [block]).sum(axis=(0, 1))
+    assert layers.tolist() == [100, 100, 100] + [0] * 7
