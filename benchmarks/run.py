@@ -34,7 +34,7 @@ from core.cache import prepare_with_cache  # noqa: E402
 from core.camera import look_at  # noqa: E402
 from core.cellfile import load_cell  # noqa: E402
 from core.cli import main as cli_main  # noqa: E402
-from core.planner import _scores_embree, evaluate, importance_for, plan, prepare  # noqa: E402
+from core.planner import evaluate, importance_for, plan, prepare, score_orientations  # noqa: E402
 from core.visibility import occlusion_table  # noqa: E402
 from core.workcell import ImportanceParams  # noqa: E402
 
@@ -77,6 +77,9 @@ def bench_replan(cell_path: Path, work: Path) -> dict:
 def bench_paper_vs_fast(cell, prepared, result) -> dict:
     poses = [c.pose for c in result.cameras]
     steps = cell.steps
+    # Cold: the 70 hazard BVHs are built inside; warm: they are kept from the first call, as
+    # during planning where one BVH per step serves all 1,293 candidates.
+    _, t_cold = timed(evaluate, prepared, poses)
     fast, t_fast = timed(evaluate, prepared, poses)
     paper_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
     pp = prepare(paper_cell, occupancy=prepared.occupancy)
@@ -85,7 +88,8 @@ def bench_paper_vs_fast(cell, prepared, result) -> dict:
     per_paper = t_paper / (len(poses) * steps)
     agree = float(np.mean(fast.seen == paper.seen))
     return {"cameras": len(poses), "steps": steps,
-            "embree_s_per_camera_step": per_fast, "paper_s_per_camera_step": per_paper,
+            "embree_s_per_camera_step": per_fast,
+            "embree_cold_s_per_camera_step": t_cold / (len(poses) * steps), "paper_s_per_camera_step": per_paper,
             "ratio": per_paper / per_fast,
             "coverage_embree": [c.coverage for c in fast.cameras], "coverage_paper": [c.coverage for c in paper.cameras],
             "coverage_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(fast.cameras, paper.cameras)],
@@ -106,22 +110,18 @@ def bench_threads(cell, prepared) -> dict:
 
 
 def bench_orientations(cell, prepared) -> dict:
+    """One orientation per candidate vs 16 (the centre of gravity and 15 jittered targets)."""
     imp = importance_for(prepared)
     weights = prepared.support.gather(imp.importance).astype(np.float64)
-    valid = np.ones(len(prepared.candidates), bool)
     rng = np.random.default_rng(0)
     centre = np.array([0.0, 0.0, 0.9])
-    one = [look_at(p, centre) for p in prepared.candidates]
-    _, t1 = timed(_scores_embree, prepared, one, valid, weights)
-    t_many = 0.0
-    for _ in range(16):
-        target = centre + rng.uniform(-0.2, 0.2, 3)
-        poses = [look_at(p, target) for p in prepared.candidates]
-        _, t = timed(_scores_embree, prepared, poses, valid, weights)
-        t_many += t
-    sight = prepared.timings.get("sight_lines", float("nan"))
-    return {"score_1_orientation_s": t1, "score_16_orientations_s": t_many, "sight_lines_s": sight,
-            "cost_16_vs_1_including_sight_lines": (sight + t_many) / (sight + t1)}
+    targets = [centre] + [centre + rng.uniform(-0.2, 0.2, 3) for _ in range(15)]
+    sets = [[look_at(p, target) for p in prepared.candidates] for target in targets]
+    _, t1 = timed(score_orientations, prepared, sets[:1], weights)
+    _, t16 = timed(score_orientations, prepared, sets, weights)
+    sight = prepared.timings["sight_lines"]
+    return {"score_1_orientation_s": t1, "score_16_orientations_s": t16, "sight_lines_s": sight,
+            "cost_16_vs_1_including_sight_lines": (sight + t16) / (sight + t1)}
 
 
 def bench_scaling(cell, prepared) -> dict:
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
             results["replan"] = bench_replan(args.cell, work)
             print("replan:", json.dumps(results["replan"], indent=1), flush=True)
         cell = load_cell(args.cell, {"max_cameras": 3, "target_coverage": 1.0})
-        prepared = prepare_with_cache(cell, work / "cache")
+        prepared = prepare(cell)   # no cache: the sight-line time is measured here
         result = plan(prepared, max_cameras=3, target_coverage=1.0)
         if "paper_vs_fast" not in args.skip:
             results["paper_vs_fast"] = bench_paper_vs_fast(cell, prepared, result)

@@ -178,11 +178,17 @@ def _frustum_block(model, poses, points: np.ndarray) -> np.ndarray:
             & (x <= depth * model.tan_half_h) & (y <= depth * model.tan_half_v))
 
 
-def _scores_embree(prepared: Prepared, poses, valid, weights) -> np.ndarray:
-    """c of eq. 6 over the cycle for every candidate pose, from the sight-line table."""
+def score_orientations(prepared: Prepared, pose_sets, weights) -> np.ndarray:
+    """Σ_t c(t) (eq. 6) of every candidate under each of K orientations: (K, C).
+
+    ``pose_sets[k][c]`` is candidate c's pose in set k (None: not scored). The sight-line
+    table is unpacked once per step for all K sets, so extra orientations cost only their
+    frustum test and a matrix product — the occlusion is shared.
+    """
     cell, support, table = prepared.cell, prepared.support, prepared.table
-    frus = _frustum_rows(cell, poses, valid, cell.grid.centers_of(support.union))
-    scores = np.zeros(len(poses))
+    centers_u = cell.grid.centers_of(support.union)
+    frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u) for poses in pose_sets]
+    scores = np.zeros((len(pose_sets), len(prepared.candidates)))
     for t in range(support.steps):
         sl = support.step_slice(t)
         w = weights[sl]
@@ -192,9 +198,11 @@ def _scores_embree(prepared: Prepared, poses, valid, weights) -> np.ndarray:
         # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
         live_bytes = np.unique(live >> 3)
         bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)
-        col = np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)
-        mask = bits[:, col] & frus[:, support.pair_union[sl][live]]
-        scores += mask.astype(np.float32) @ w[live].astype(np.float32)
+        bits = bits[:, np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)]
+        w_live = w[live].astype(np.float32)
+        columns = support.pair_union[sl][live]
+        for k, f in enumerate(frus):
+            scores[k] += (bits & f[:, columns]).astype(np.float32) @ w_live
     return scores
 
 
@@ -236,7 +244,7 @@ def plan(prepared: Prepared, importance: ImportanceMap | None = None, max_camera
         if cell.planner.visibility == "paper":
             scores = _scores_paper(prepared, poses, valid, remaining, progress)
         else:
-            scores = _scores_embree(prepared, poses, valid, remaining)
+            scores = score_orientations(prepared, [poses], remaining)[0]
         best = int(np.argmax(scores))
         if scores[best] <= 0:
             stop = "no_gain"

@@ -151,7 +151,8 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     centers_u = grid.centers_of(support.union)
     far = cell.camera.far
     n_pos, n_u = len(positions), len(support.union)
-    total = n_pos + support.steps
+    # Progress in units of one hazard step; the static pass costs about two of them.
+    total = support.steps + 2
     # Unit directions and lengths of every sight line, reused by every step.
     dirs = np.empty((n_pos, n_u, 3), np.float32)
     dist = np.empty((n_pos, n_u), np.float32)
@@ -176,10 +177,10 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
 
     with ThreadPoolExecutor(threads) as pool:
         for k, _ in enumerate(pool.map(static_block, blocks)):
-            report(progress, "sight lines", min((k + 1) * block, n_pos), total)
+            report(progress, "sight lines", (2 * (k + 1)) // len(blocks), total)
         bits = []
         for t in range(support.steps):
-            report(progress, "sight lines", n_pos + t, total)
+            report(progress, "sight lines", 2 + t, total)
             sl_t = support.step_slice(t)
             pu = support.pair_union[sl_t]
             scene = geometry.hazard_scene(t)
