@@ -32,7 +32,7 @@ def _parser():
     p = sub.add_parser("plan", help="plan cameras for the loaded .blend")
     p.add_argument("--max-cameras", type=int)
     p.add_argument("--target-coverage", type=float)
-    p.add_argument("--visibility", choices=("embree", "paper"))
+    p.add_argument("--visibility", choices=core("workcell").VISIBILITY_METHODS)
     p.add_argument("--out", required=True)
     p.add_argument("--save", help="also save the .blend with the planned cameras here")
     p = sub.add_parser("evaluate", help="coverage of given cameras in the loaded .blend")

@@ -73,7 +73,8 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
                                    default=0.999, min=0.001, max=1.0, subtype="FACTOR")
     visibility: EnumProperty(name="Visibility", items=(
-        ("embree", "Embree", "Fast sight-line table (default)"),
+        ("embree", "Embree", "Fast sight-line table against the real meshes (default)"),
+        ("voxel", "Voxel", "Fast sight-line table against obstacle voxels, the paper's obstacle model"),
         ("paper", "Paper", "Per-pixel traversal of the paper (slow reference)")), default="embree")
     results: CollectionProperty(type=CamPlaceResult)
     coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan or evaluation",

@@ -36,6 +36,8 @@ def geometry_key(cell, candidates: np.ndarray, radius: float) -> str:
         h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
     h.update(np.ascontiguousarray(candidates, float).tobytes())
     h.update(np.asarray([radius, cell.camera.far], float).tobytes())
+    # The sight-line table differs between the mesh and voxel obstacle models.
+    h.update(cell.planner.visibility.encode())
     return h.hexdigest()[:32]
 
 

@@ -203,13 +203,44 @@ def camera_frame_coords(pose: CameraPose, points: np.ndarray) -> np.ndarray:
     return d @ basis
 
 
-def in_frustum(model: CameraModel, pose: CameraPose, points: np.ndarray) -> np.ndarray:
-    """Boolean mask of points (n, 3) inside the viewing frustum (FOV and [near, far] depth)."""
-    c = camera_frame_coords(pose, points)
-    depth = c[:, 2]
-    return ((depth >= model.near) & (depth <= model.far)
-            & (np.abs(c[:, 0]) <= depth * model.tan_half_h)
-            & (np.abs(c[:, 1]) <= depth * model.tan_half_v))
+def frustum_test(model: CameraModel, positions, forwards, ups, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:
+    """Bool (P, n): which of ``points`` (n, 3) each of P poses has inside its frustum.
+
+    With ``half_size`` > 0 the points are centres of axis-aligned cubes of that half edge (m),
+    and a cube counts when it reaches into the frustum across every bounding plane (exact
+    per plane: the cube's support along the plane normal is half_size · Σ|n_i|).
+    """
+    pos = np.asarray(positions, float).reshape(-1, 3)
+    fwd = np.asarray(forwards, float).reshape(-1, 3)
+    up = np.asarray(ups, float).reshape(-1, 3)
+    right = np.cross(fwd, up)
+    # (p − c)·a = p·a − c·a: (P, n) products instead of (P, n, 3) differences.
+    depth = fwd @ points.T - np.sum(pos * fwd, axis=1)[:, None]
+    x = right @ points.T - np.sum(pos * right, axis=1)[:, None]
+    y = up @ points.T - np.sum(pos * up, axis=1)[:, None]
+    th, tv = model.tan_half_h, model.tan_half_v
+    if half_size <= 0:
+        return ((depth >= model.near) & (depth <= model.far) & (np.abs(x) <= depth * th) & (np.abs(y) <= depth * tv))
+    ch, sh = math.cos(math.atan(th)), math.sin(math.atan(th))
+    cv, sv = math.cos(math.atan(tv)), math.sin(math.atan(tv))
+
+    def margin(normal):     # support of the cube along each pose's plane normal, per pose
+        return (half_size * np.abs(normal).sum(axis=1))[:, None]
+
+    m_right = margin(ch * right - sh * fwd) / ch
+    m_left = margin(-ch * right - sh * fwd) / ch
+    m_top = margin(cv * up - sv * fwd) / cv
+    m_bottom = margin(-cv * up - sv * fwd) / cv
+    m_depth = margin(fwd)
+    return ((depth >= model.near - m_depth) & (depth <= model.far + m_depth)
+            & (x <= depth * th + m_right) & (-x <= depth * th + m_left)
+            & (y <= depth * tv + m_top) & (-y <= depth * tv + m_bottom))
+
+
+def in_frustum(model: CameraModel, pose: CameraPose, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:
+    """Boolean mask of points (n, 3) inside the viewing frustum (FOV and [near, far] depth);
+    see :func:`frustum_test` for ``half_size``."""
+    return frustum_test(model, pose.position, pose.forward, pose.up, np.asarray(points, float), half_size)[0]
 
 
 def pixel_ray_directions(model: CameraModel, pose: CameraPose) -> np.ndarray:

@@ -18,7 +18,7 @@ from .errors import CellError
 from .grid import Grid
 from .robot import RobotSpec, ToolSpec, cycle_times, robot_hazards, resolve_uri
 from .transforms import apply, pose_matrix
-from .workcell import (AccessPlane, ClassificationTerm, ImportanceParams, MountVolume, PlannerSettings,
+from .workcell import (VISIBILITY_METHODS, AccessPlane, ClassificationTerm, ImportanceParams, MountVolume, PlannerSettings,
                        TriMesh, Workcell, WorkerZone, validate_workcell)
 
 
@@ -208,7 +208,7 @@ def load_cell(path, overrides: dict | None = None, progress=None) -> Workcell:
         planner_kwargs = {
             "max_cameras": planner_t.integer("max_cameras", 3, minimum=1),
             "target_coverage": planner_t.number("target_coverage", 0.999),
-            "visibility": planner_t.string("visibility", "embree", choices=("embree", "paper")),
+            "visibility": planner_t.string("visibility", "embree", choices=VISIBILITY_METHODS),
             "memory_limit_gb": planner_t.number("memory_limit_gb", 8.0, positive=True),
             "threads": planner_t.integer("threads", 0, minimum=0),
         }

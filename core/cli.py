@@ -23,6 +23,7 @@ from .export import importance_arrays, plan_document, read_camera_file, write_ou
 from .importance import support_radius
 from .planner import candidate_positions, evaluate, importance_for, plan, prepare
 from .progress import TerminalBar
+from .workcell import VISIBILITY_METHODS
 
 
 def default_cache_dir() -> Path:
@@ -38,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
 
     def common(p):
         p.add_argument("cell", type=Path, help="cell.toml file")
-        p.add_argument("--visibility", choices=("embree", "paper"), help="visibility method (default: the cell's, else embree)")
+        p.add_argument("--visibility", choices=VISIBILITY_METHODS, help="visibility method (default: the cell's, else embree)")
         p.add_argument("--threads", type=int, help="worker threads (default: one per core)")
         p.add_argument("--quiet", action="store_true", help="no progress bar, only errors")
         p.add_argument("--cache-dir", type=Path, default=None, help=f"sight-line cache (default {default_cache_dir()})")

@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .budget import check_table
-from .camera import CameraPose, in_frustum, look_at
+from .camera import CameraPose, frustum_test, look_at
 from .coverage import coverage_per_step, importance_centre, relative_coverage
 from .errors import CellError
 from .importance import ImportanceMap, builtin_registry, compute_importance, support_radius
 from .occupancy import Occupancy, compute_occupancy
 from .progress import report
-from .visibility import (EmbreeGeometry, OcclusionTable, Support, build_support, occlusion_table,
+from .visibility import (EmbreeGeometry, OcclusionTable, Support, VoxelGeometry, build_support, frustum_half_size, occlusion_table,
                          seen_embree, seen_paper)
 from .workcell import ImportanceParams, Workcell
 
@@ -70,6 +70,12 @@ class Prepared:
     geometry: EmbreeGeometry | None = None
 
 
+def _geometry(cell: Workcell, occupancy: Occupancy) -> EmbreeGeometry:
+    if cell.planner.visibility == "voxel":
+        return VoxelGeometry(cell, occupancy, keep=True)
+    return EmbreeGeometry(cell, keep=True)
+
+
 def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy | None = None,
             table: OcclusionTable | None = None, radius: float | None = None,
             support: Support | None = None) -> Prepared:
@@ -93,9 +99,9 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
         raise CellError("no voxel lies near the hazard: the robot never enters the grid; enlarge grid.min/max around it")
     t0 = time.perf_counter()
     geometry = None
-    if cell.planner.visibility == "embree":
+    if cell.planner.visibility in ("embree", "voxel"):
         check_table(len(candidates), support, sum(len(b.faces) for b in cell.hazards), cell.planner.memory_limit_gb)
-        geometry = EmbreeGeometry(cell, keep=True)
+        geometry = _geometry(cell, occupancy)
         if table is None:
             table = occlusion_table(cell, support, candidates, cell.planner.threads, progress, geometry)
     timings["sight_lines"] = time.perf_counter() - t0
@@ -146,7 +152,7 @@ def _seen(prepared: Prepared, poses, rows=None, progress=None) -> np.ndarray:
     positions = np.array([p.position for p in poses], float).reshape(-1, 3)
     if rows is None:
         if prepared.geometry is None:
-            prepared.geometry = EmbreeGeometry(cell, keep=True)
+            prepared.geometry = _geometry(cell, prepared.occupancy)
         table = occlusion_table(cell, prepared.support, positions, cell.planner.threads, geometry=prepared.geometry)
         rows = np.arange(len(poses))
     else:
@@ -155,27 +161,16 @@ def _seen(prepared: Prepared, poses, rows=None, progress=None) -> np.ndarray:
 
 
 def _frustum_rows(cell: Workcell, poses, valid, points: np.ndarray, chunk: int = 64) -> np.ndarray:
-    """Bool (P, n): frustum test of many poses at once (:func:`in_frustum`, as matrix products)."""
+    """Bool (P, n): frustum test of many poses at once (as :func:`core.camera.in_frustum`)."""
     out = np.zeros((len(poses), len(points)), bool)
     rows = np.nonzero(valid)[0]
+    half = frustum_half_size(cell)
     # Chunks of rows keep the temporaries in cache; one (P, n) float array per term is slow.
     for start in range(0, len(rows), chunk):
-        part = rows[start:start + chunk]
-        out[part] = _frustum_block(cell.camera, [poses[r] for r in part], points)
+        part = [poses[r] for r in rows[start:start + chunk]]
+        out[rows[start:start + chunk]] = frustum_test(cell.camera, [p.position for p in part], [p.forward for p in part],
+                                                      [p.up for p in part], points, half)
     return out
-
-
-def _frustum_block(model, poses, points: np.ndarray) -> np.ndarray:
-    pos = np.array([p.position for p in poses])
-    fwd = np.array([p.forward for p in poses])
-    up = np.array([p.up for p in poses])
-    right = np.cross(fwd, up)
-    # (p − c)·a = p·a − c·a for every axis a: three (P, n) products instead of (P, n, 3) arrays.
-    depth = fwd @ points.T - np.sum(pos * fwd, axis=1)[:, None]
-    x = np.abs(right @ points.T - np.sum(pos * right, axis=1)[:, None])
-    y = np.abs(up @ points.T - np.sum(pos * up, axis=1)[:, None])
-    return ((depth >= model.near) & (depth <= model.far)
-            & (x <= depth * model.tan_half_h) & (y <= depth * model.tan_half_v))
 
 
 def score_orientations(prepared: Prepared, pose_sets, weights) -> np.ndarray:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import CameraModel, CameraPose, in_frustum, pixel_ray_directions
+from .camera import CameraModel, CameraPose, frustum_test, pixel_ray_directions
 from .grid import Grid
 from .importance import within_distance
 from .occupancy import Occupancy
@@ -84,6 +84,9 @@ def _thread_count(threads: int) -> int:
 class EmbreeGeometry:
     """Embree scenes: one for the static meshes, one per step for all hazard bodies."""
 
+    #: Sample points per voxel (offsets from its centre, m); a voxel is visible when any is.
+    samples = np.zeros((1, 3))
+
     def __init__(self, cell: Workcell, keep: bool = False):
         self.cell = cell
         self.keep = keep
@@ -104,15 +107,70 @@ class EmbreeGeometry:
         TriangleMesh(scene, verts, faces)
         return scene
 
+    def _hazard_parts(self, t: int):
+        return [(b.vertices[t], b.faces) for b in self.cell.hazards]
+
     def hazard_scene(self, t: int):
         """The hazard's scene at step t; with ``keep`` it is built once and kept (later
         evaluations then skip the BVH builds, at ~100 bytes per triangle and step)."""
         scene = self._hazard.get(t)
         if scene is None:
-            scene = self._scene([(b.vertices[t], b.faces) for b in self.cell.hazards])
+            scene = self._scene(self._hazard_parts(t))
             if self.keep:
                 self._hazard[t] = scene
         return scene
+
+
+def voxel_boundary_mesh(mask: np.ndarray, grid: Grid):
+    """Triangles (V, 3), (F, 3) of the faces between set and unset voxels of ``mask``."""
+    padded = np.pad(mask, 1)
+    size = grid.voxel_size
+    verts, faces, n = [], [], 0
+    for axis in range(3):
+        for sign in (1, -1):
+            exposed = (padded & ~np.roll(padded, -sign, axis=axis))[1:-1, 1:-1, 1:-1]
+            idx = np.argwhere(exposed)
+            if len(idx) == 0:
+                continue
+            corner = grid.origin_array + idx * size
+            corner[:, axis] += size if sign > 0 else 0.0
+            e1, e2 = np.zeros(3), np.zeros(3)
+            e1[(axis + 1) % 3] = size
+            e2[(axis + 2) % 3] = size
+            quad = np.stack([corner, corner + e1, corner + e1 + e2, corner + e2], axis=1).reshape(-1, 3)
+            first = n + 4 * np.arange(len(idx))
+            faces += [np.stack([first, first + 1, first + 2], 1), np.stack([first, first + 2, first + 3], 1)]
+            verts.append(quad)
+            n += len(quad)
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    return np.concatenate(verts), np.concatenate(faces)
+
+
+class VoxelGeometry(EmbreeGeometry):
+    """The paper's obstacle model for Embree: the faces of obstacle voxels block sight.
+
+    A voxel counts as visible when one of 27 sample points (a 3×3×3 lattice spanning ±0.45
+    voxel around the centre) has a clear sight line — a stand-in for the paper's "some pixel
+    ray reaches it". Further samples are traced only where the centre is blocked. (Measured
+    on the UR3 cell: 9 samples at ±0.4 left 1.2 points of coverage to the paper, 27 leave
+    0.4, 64 leave 0.3.)
+    """
+
+    def __init__(self, cell: Workcell, occupancy: Occupancy, keep: bool = False):
+        self.occupancy = occupancy
+        ax = np.array([-0.45, 0.0, 0.45]) * cell.grid.voxel_size
+        lattice = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.samples = np.vstack([np.zeros((1, 3)), lattice[np.linalg.norm(lattice, axis=1) > 0]])
+        self.cell = cell
+        self.keep = keep
+        self._hazard = {}
+        v, f = voxel_boundary_mesh(occupancy.static_occupied, cell.grid)
+        self.static = self._scene([(v, f)]) if len(f) else None
+
+    def _hazard_parts(self, t: int):
+        v, f = voxel_boundary_mesh(self.occupancy.occupied[t], self.cell.grid)
+        return [(v, f)] if len(f) else []
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,10 +246,26 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
             def hazard_block(sl, pu=pu, scene=scene):
                 clear = clear_u[sl][:, pu]
                 cand, pair = np.nonzero(clear)
-                if len(cand):
+                if len(cand) and scene is not None:
                     u = pu[pair]
                     hit = _run_occluded(scene, origins32[sl][cand], dirs[sl][cand, u], dist[sl][cand, u])
                     clear[cand[hit], pair[hit]] = False
+                if len(geometry.samples) > 1:
+                    reach = dist[sl][:, pu] <= far
+                    for offset in geometry.samples[1:]:
+                        cand, pair = np.nonzero(reach & ~clear)
+                        if len(cand) == 0:
+                            break
+                        target = centers_u[pu[pair]] + offset
+                        d = target - positions[sl][cand]
+                        length = np.linalg.norm(d, axis=1)
+                        unit = (d / length[:, None]).astype(np.float32)
+                        length = length.astype(np.float32)
+                        ok = np.ones(len(cand), bool)
+                        for sc in (geometry.static, scene):
+                            if sc is not None:
+                                ok &= ~_run_occluded(sc, origins32[sl][cand], unit, length)
+                        clear[cand[ok], pair[ok]] = True
                 return np.packbits(clear, axis=1)
 
             bits.append(np.concatenate(list(pool.map(hazard_block, blocks)), axis=0))
@@ -206,15 +280,23 @@ def _run_occluded(scene, origins, dirs, dist) -> np.ndarray:
                      dists=np.ascontiguousarray(tfar), query="OCCLUDED") != -1
 
 
-def frustum_masks(model: CameraModel, poses, points: np.ndarray) -> np.ndarray:
+def frustum_half_size(cell: Workcell) -> float:
+    """Half edge (m) of the voxel cube tested against the frustum: the ``voxel`` method, like
+    the paper's pixel rays, counts a voxel that reaches into the view; ``embree`` its centre."""
+    return cell.grid.voxel_size / 2.0 if cell.planner.visibility == "voxel" else 0.0
+
+
+def frustum_masks(model: CameraModel, poses, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:
     """Bool (P, n): which points each pose has inside its frustum."""
-    return np.stack([in_frustum(model, pose, points) for pose in poses]) if len(poses) else np.zeros((0, len(points)), bool)
+    if not len(poses):
+        return np.zeros((0, len(points)), bool)
+    return frustum_test(model, [p.position for p in poses], [p.forward for p in poses], [p.up for p in poses], points, half_size)
 
 
 def seen_embree(cell: Workcell, support: Support, table: OcclusionTable, rows, poses) -> np.ndarray:
     """Bool (P, S): support pairs each pose sees; ``rows`` index the table's positions."""
     centers_u = cell.grid.centers_of(support.union)
-    frus = frustum_masks(cell.camera, poses, centers_u)
+    frus = frustum_masks(cell.camera, poses, centers_u, frustum_half_size(cell))
     out = np.zeros((len(poses), support.pairs), bool)
     rows = np.asarray(rows)
     for t in range(support.steps):

@@ -96,7 +96,7 @@ class ImportanceParams:
     extra: tuple = ()   # ClassificationTerm
 
 
-VISIBILITY_METHODS = ("embree", "paper")
+VISIBILITY_METHODS = ("embree", "voxel", "paper")
 
 
 @dataclass(frozen=True)

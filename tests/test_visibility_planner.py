@@ -159,3 +159,43 @@ def test_quaternion_matches_blender_camera_convention():
 def test_relative_coverage_is_eq7():
     w = np.array([1.0, 2.0, 3.0, 4.0])
     assert relative_coverage(w, np.array([True, False, True, False])) == pytest.approx(0.4)
+
+
+def test_voxel_boundary_mesh_counts_exposed_faces():
+    from core.visibility import voxel_boundary_mesh
+
+    grid = Grid.from_bounds((0, 0, 0), (0.4, 0.4, 0.4), 0.1)
+    mask = np.zeros(grid.shape, bool)
+    mask[1, 1, 1] = True
+    v, f = voxel_boundary_mesh(mask, grid)
+    assert len(f) == 12                                           # 6 faces, 2 triangles each
+    np.testing.assert_allclose(v.min(axis=0), [0.1, 0.1, 0.1])
+    np.testing.assert_allclose(v.max(axis=0), [0.2, 0.2, 0.2])
+    mask[2, 1, 1] = True                                          # the shared face is not exposed
+    assert len(voxel_boundary_mesh(mask, grid)[1]) == 20
+
+
+def test_voxel_method_tracks_paper_closer_than_centre_lines():
+    cell = _two_box_cell()
+    fast = prepare(cell)
+    poses = [c.pose for c in plan(fast, max_cameras=2).cameras]
+    by_method = {}
+    for method in ("voxel", "paper"):
+        c = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility=method))
+        by_method[method] = evaluate(prepare(c, occupancy=fast.occupancy), poses)
+    by_method["embree"] = evaluate(fast, poses)
+    paper = by_method["paper"].coverage
+    assert abs(by_method["voxel"].coverage - paper) <= abs(by_method["embree"].coverage - paper) + 1e-9
+    assert abs(by_method["voxel"].coverage - paper) < 0.01
+    # The voxel method blocks sight only with obstacle voxels, as the paper does.
+    assert np.mean(by_method["voxel"].seen == by_method["paper"].seen) > 0.97
+
+
+def test_cube_frustum_includes_voxels_reaching_into_the_view():
+    model = camera_model("custom", hfov_deg=90.0, vfov_deg=90.0, width=8, height=8, near=0.0, far=10.0)
+    pose = look_at((0, 0, 0), (0, 1, 0))
+    # A point 0.02 m outside the right frustum plane (x = y) at depth 1: its 0.05 m cube reaches in.
+    p = np.array([[1.02, 1.0, 0.0]])
+    assert not in_frustum(model, pose, p)[0]
+    assert in_frustum(model, pose, p, half_size=0.05)[0]
+    assert not in_frustum(model, pose, np.array([[1.2, 1.0, 0.0]]), half_size=0.05)[0]
