@@ -5,8 +5,8 @@
 Sections (each timed in this one run, on this machine):
 - ``plan``: cell file → plan.json for 3 cameras with no cache, broken down by stage.
 - ``replan``: the same after changing only importance parameters, with a warm cache.
-- ``paper_vs_fast``: the planner's cameras evaluated with ``paper`` and ``embree`` visibility:
-  time per (camera, step) and the coverage difference.
+- ``paper_vs_fast``: the planner's cameras evaluated with ``paper``, ``embree`` and ``voxel``
+  visibility: time per (camera, step) and the coverage differences.
 - ``threads``: sight-line tracing with 1 thread and with every core.
 - ``orientations``: scoring 1 vs 16 orientations per candidate position from one table.
 - ``scaling``: sight-line time against the number of traced rays (candidates × pairs).
@@ -30,13 +30,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.cache import prepare_with_cache  # noqa: E402
 from core.camera import look_at  # noqa: E402
 from core.cellfile import load_cell  # noqa: E402
 from core.cli import main as cli_main  # noqa: E402
 from core.planner import evaluate, importance_for, plan, prepare, score_orientations  # noqa: E402
 from core.visibility import occlusion_table  # noqa: E402
-from core.workcell import ImportanceParams  # noqa: E402
 
 
 def timed(fn, *args, **kw):
@@ -84,6 +82,9 @@ def bench_paper_vs_fast(cell, prepared, result) -> dict:
     paper_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
     pp = prepare(paper_cell, occupancy=prepared.occupancy)
     paper, t_paper = timed(evaluate, pp, poses)
+    voxel_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="voxel"))
+    vp = prepare(voxel_cell, occupancy=prepared.occupancy)
+    voxel, t_voxel = timed(evaluate, vp, poses)
     per_fast = t_fast / (len(poses) * steps)
     per_paper = t_paper / (len(poses) * steps)
     agree = float(np.mean(fast.seen == paper.seen))
@@ -93,7 +94,10 @@ def bench_paper_vs_fast(cell, prepared, result) -> dict:
             "ratio": per_paper / per_fast,
             "coverage_embree": [c.coverage for c in fast.cameras], "coverage_paper": [c.coverage for c in paper.cameras],
             "coverage_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(fast.cameras, paper.cameras)],
-            "pair_agreement": agree, "targets": {"ratio": 100.0, "difference_pp": 1.0},
+            "pair_agreement": agree,
+            "voxel_s_per_camera_step": t_voxel / (len(poses) * steps),
+            "coverage_voxel": [c.coverage for c in voxel.cameras],
+            "voxel_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(voxel.cameras, paper.cameras)], "targets": {"ratio": 100.0, "difference_pp": 1.0},
             "met": per_paper / per_fast >= 100 and all(abs(100 * (a.coverage - b.coverage)) <= 1.0
                                                        for a, b in zip(fast.cameras, paper.cameras))}
 

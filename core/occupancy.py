@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import Grid
-from .workcell import HazardBody, TriMesh, Workcell, hazard_velocities
+from .workcell import HazardBody, Workcell, hazard_velocities
 
 
 @dataclass(frozen=True, eq=False)

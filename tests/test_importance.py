@@ -8,7 +8,7 @@ import pytest
 from core.grid import Grid
 from core.importance import (access_weight, builtin_registry, compute_importance, position_classification,
                              register, ClassificationFunction, velocity_classification)
-from core.occupancy import Occupancy, compute_occupancy
+from core.occupancy import compute_occupancy
 from core.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
 
 from conftest import box_body, box_mesh, make_cell

@@ -8,10 +8,9 @@ import pytest
 from core.camera import CameraModel, camera_model, look_at, in_frustum, pose_from_quaternion
 from core.coverage import relative_coverage
 from core.grid import Grid
-from core.occupancy import compute_occupancy
 from core.planner import evaluate, importance_for, plan, prepare
-from core.visibility import build_support, paper_visible_voxels
-from core.workcell import MountVolume, PlannerSettings
+from core.visibility import paper_visible_voxels
+from core.workcell import MountVolume
 
 from conftest import box_body, box_mesh, make_cell
 

@@ -143,7 +143,7 @@ def summarise(out: Path, r: dict) -> str:
                      f"{row['paper_result']:.1f} | {row['baseline_mean']:.1f} / {row['baseline_best']:.2f} | "
                      f"{row['paper_human_mean']:.1f} / {row['paper_human_best']:.1f} |")
     table = "\n".join(lines)
-    md = [f"# UR3 experiment — summary\n",
+    md = ["# UR3 experiment — summary\n",
           f"Coverage c_rel in % of the importance summed over the cycle ({cell.steps} steps, "
           f"{len(r['prepared'].candidates)} candidates). Baseline: {r['samples']} seeded intuitive placements "
           f"per camera count (seed {r['seed']}), embree visibility.\n", table, "",
