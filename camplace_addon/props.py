@@ -71,7 +71,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     max_cameras: IntProperty(name="Max Cameras", description="Largest number of cameras the planner may place",
                              default=3, min=1, soft_max=16, max=64)
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
-                                   default=0.999, min=0.001, max=1.0, subtype="FACTOR")
+                                   default=0.999, min=0.001, max=1.0, subtype="FACTOR", precision=3)
     visibility: EnumProperty(name="Visibility", items=(
         ("embree", "Embree", "Fast sight-line table against the real meshes (default)"),
         ("voxel", "Voxel", "Fast sight-line table against obstacle voxels, the paper's obstacle model"),
