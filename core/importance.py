@@ -92,7 +92,7 @@ def convolve_sum(terms) -> np.ndarray:
     spec = None
     for fields, kernel in terms:
         part = np.fft.rfftn(fields, s=fft_shape, axes=(-3, -2, -1))
-        part *= np.fft.rfftn(kernel, s=fft_shape)
+        part *= np.fft.rfftn(kernel, s=fft_shape, axes=(0, 1, 2))
         spec = part if spec is None else spec + part
     out = np.fft.irfftn(spec, s=fft_shape, axes=(-3, -2, -1))
     r = [k // 2 for k in ks]
