@@ -109,19 +109,19 @@ def summarise(out: Path, r: dict) -> str:
         cov = base[k][1] * 100
         rows.append({
             "cameras": k,
-            "ours_embree": round(100 * result.cameras[k - 1].coverage, 3),
-            "ours_paper": None if paper is None else round(100 * paper.cameras[k - 1].coverage, 3),
+            "ours_embree": round(100 * result.cameras[k - 1].coverage, 6),
+            "ours_paper": None if paper is None else round(100 * paper.cameras[k - 1].coverage, 6),
             "paper_result": PAPER["planner"][k],
-            "baseline_mean": round(float(cov.mean()), 3),
-            "baseline_min": round(float(cov.min()), 3),
-            "baseline_best": round(float(cov.max()), 3),
+            "baseline_mean": round(float(cov.mean()), 6),
+            "baseline_min": round(float(cov.min()), 6),
+            "baseline_best": round(float(cov.max()), 6),
             "paper_human_mean": PAPER["human_mean"][k],
             "paper_human_best": PAPER["human_best"][k],
         })
     cams = [{"name": c.name, "position": [round(v, 4) for v in c.pose.position],
              "forward": [round(v, 4) for v in c.pose.forward],
              "volume": cell.mount_volumes[int(r["prepared"].candidate_volume[c.candidate])].name,
-             "gain_pct": round(100 * c.gain, 3), "coverage_pct": round(100 * c.coverage, 3)}
+             "gain_pct": round(100 * c.gain, 6), "coverage_pct": round(100 * c.coverage, 6)}
             for c in result.cameras]
     summary = {
         "cell": str(CELL.relative_to(ROOT)), "steps": cell.steps, "candidates": int(len(r["prepared"].candidates)),
