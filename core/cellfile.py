@@ -16,7 +16,7 @@ import numpy as np
 from .camera import camera_model
 from .errors import CellError
 from .grid import Grid
-from .robot import RobotSpec, ToolSpec, cycle_times, robot_hazards, resolve_uri
+from .robot import RobotSpec, ToolSpec, cycle_times, read_mesh, robot_hazards
 from .transforms import apply, pose_matrix
 from .workcell import (VISIBILITY_METHODS, AccessPlane, ClassificationTerm, ImportanceParams, MountVolume, PlannerSettings,
                        TriMesh, Workcell, WorkerZone, validate_workcell)
@@ -130,20 +130,12 @@ def _box_mesh(name, lo, hi) -> TriMesh:
 
 
 def _static(t: _Table, base: Path) -> TriMesh:
-    import trimesh
-
     name = t.string("name", required=True)
     shape = t.string("shape", "box", choices=("box", "mesh"))
     if shape == "box":
         mesh = _box_mesh(name, t.vector("min", required=True), t.vector("max", required=True))
     else:
-        path = resolve_uri(t.string("file", required=True), base)
-        if not path.is_file():
-            raise CellError(f"{t.where}.file: {path} not found; fix the path (relative to the cell file)")
-        try:
-            tm = trimesh.load(str(path), force="mesh", process=False)
-        except Exception as exc:
-            raise CellError(f"{t.where}.file: {path} could not be read ({exc})") from None
+        tm = read_mesh(t.string("file", required=True), base, f"{t.where}.file")
         tm.apply_scale(t.number("scale", 1.0, positive=True))
         matrix = pose_matrix(t.vector("position", (0.0, 0.0, 0.0)), np.radians(t.vector("rpy_deg", (0.0, 0.0, 0.0))))
         mesh = TriMesh(name, apply(matrix, np.asarray(tm.vertices, float)), np.asarray(tm.faces, np.int64))

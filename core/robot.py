@@ -119,17 +119,25 @@ def load_urdf(path: Path):
     return robot
 
 
+def read_mesh(uri: str, base_dir: Path, where: str):
+    """A mesh file (STL, OBJ, DAE, …; path relative to ``base_dir`` or ``package://``) as a
+    trimesh.Trimesh; CellError naming ``where`` when it is missing or unreadable."""
+    import trimesh
+
+    path = resolve_uri(uri, base_dir)
+    if not path.is_file():
+        raise CellError(f"{where}: mesh {uri!r} not found (looked for {path}); install the package that ships it or fix the path")
+    try:
+        return trimesh.load(str(path), force="mesh", process=False)
+    except Exception as exc:
+        raise CellError(f"{where}: mesh {path} could not be read ({exc}); re-export it as STL/OBJ") from None
+
+
 def _geometry_mesh(geometry, base_dir: Path, where: str):
     import trimesh
 
     if geometry.mesh is not None:
-        path = resolve_uri(geometry.mesh.filename, base_dir)
-        if not path.is_file():
-            raise CellError(f"{where}: mesh {geometry.mesh.filename!r} not found (looked for {path}); install the package or fix the path")
-        try:
-            mesh = trimesh.load(str(path), force="mesh", process=False)
-        except Exception as exc:
-            raise CellError(f"{where}: mesh {path} could not be read ({exc}); re-export it as STL/OBJ") from None
+        mesh = read_mesh(geometry.mesh.filename, base_dir, where)
         if geometry.mesh.scale is not None:
             mesh.apply_scale(np.asarray(geometry.mesh.scale, float))
         return mesh
@@ -176,13 +184,7 @@ def tool_mesh(tool: ToolSpec, base_dir: Path):
             raise CellError(f"{where}: cylinder needs radius > 0 and length > 0 (m)")
         mesh = trimesh.creation.cylinder(radius=tool.radius, height=tool.length, sections=24)
     elif tool.shape == "mesh":
-        path = resolve_uri(tool.file, base_dir)
-        if not path.is_file():
-            raise CellError(f"{where}: mesh file {path} not found; fix 'file' (relative to the cell file)")
-        try:
-            mesh = trimesh.load(str(path), force="mesh", process=False)
-        except Exception as exc:
-            raise CellError(f"{where}: mesh {path} could not be read ({exc})") from None
+        mesh = read_mesh(tool.file, base_dir, where)
         mesh.apply_scale(tool.scale)
     else:
         raise CellError(f"{where}: shape = {tool.shape!r}; use 'box', 'cylinder' or 'mesh'")
