@@ -75,16 +75,19 @@ def bench_replan(cell_path: Path, work: Path) -> dict:
 def bench_paper_vs_fast(cell, prepared, result) -> dict:
     poses = [c.pose for c in result.cameras]
     steps = cell.steps
+    # Importance is an input of the comparison, not part of either visibility method.
+    imp = importance_for(prepared)
     # Cold: the 70 hazard BVHs are built inside; warm: they are kept from the first call, as
     # during planning where one BVH per step serves all 1,293 candidates.
-    _, t_cold = timed(evaluate, prepared, poses)
-    fast, t_fast = timed(evaluate, prepared, poses)
+    _, t_cold = timed(evaluate, prepared, poses, imp)
+    fast, t_fast = timed(evaluate, prepared, poses, imp)
     paper_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
     pp = prepare(paper_cell, occupancy=prepared.occupancy)
-    paper, t_paper = timed(evaluate, pp, poses)
+    paper, t_paper = timed(evaluate, pp, poses, imp)
     voxel_cell = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="voxel"))
     vp = prepare(voxel_cell, occupancy=prepared.occupancy)
-    voxel, t_voxel = timed(evaluate, vp, poses)
+    _, t_voxel_cold = timed(evaluate, vp, poses, imp)
+    voxel, t_voxel = timed(evaluate, vp, poses, imp)
     per_fast = t_fast / (len(poses) * steps)
     per_paper = t_paper / (len(poses) * steps)
     agree = float(np.mean(fast.seen == paper.seen))
@@ -96,10 +99,14 @@ def bench_paper_vs_fast(cell, prepared, result) -> dict:
             "coverage_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(fast.cameras, paper.cameras)],
             "pair_agreement": agree,
             "voxel_s_per_camera_step": t_voxel / (len(poses) * steps),
+            "voxel_cold_s_per_camera_step": t_voxel_cold / (len(poses) * steps),
+            "voxel_ratio": t_paper / t_voxel,
             "coverage_voxel": [c.coverage for c in voxel.cameras],
             "voxel_difference_pp": [100 * (a.coverage - b.coverage) for a, b in zip(voxel.cameras, paper.cameras)], "targets": {"ratio": 100.0, "difference_pp": 1.0},
-            "met": per_paper / per_fast >= 100 and all(abs(100 * (a.coverage - b.coverage)) <= 1.0
-                                                       for a, b in zip(fast.cameras, paper.cameras))}
+            "met_embree": per_paper / per_fast >= 100 and all(abs(100 * (a.coverage - b.coverage)) <= 1.0
+                                                              for a, b in zip(fast.cameras, paper.cameras)),
+            "met_voxel": t_paper / t_voxel >= 100 and all(abs(100 * (a.coverage - b.coverage)) <= 1.0
+                                                          for a, b in zip(voxel.cameras, paper.cameras))}
 
 
 def bench_threads(cell, prepared) -> dict:
@@ -205,7 +212,13 @@ def main(argv=None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "latest.json").write_text(json.dumps(results, indent=2) + "\n")
+    latest = args.out / "latest.json"
+    if args.skip and latest.is_file():
+        # A partial run updates only the sections it measured.
+        merged = json.loads(latest.read_text())
+        merged.update(results)
+        results = merged
+    latest.write_text(json.dumps(results, indent=2) + "\n")
     if "scaling" in results:
         plot_scaling(results["scaling"], args.out / "scaling.png")
     print(f"wrote {args.out / 'latest.json'}")
