@@ -144,7 +144,8 @@ def importance_params_from(settings):
 def planner_settings_from(settings):
     return core("workcell").PlannerSettings(
         max_cameras=settings.max_cameras, target_coverage=_r(settings.target_coverage), visibility=settings.visibility,
-        candidate_spacing=_r(settings.candidate_spacing))
+        candidate_spacing=_r(settings.candidate_spacing), memory_limit_gb=settings.memory_limit_gb,
+        threads=settings.threads)
 
 
 def workspace_object(scene):

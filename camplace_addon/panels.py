@@ -44,7 +44,7 @@ class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
         if s.camera_preset == "custom":
             for name in ("hfov", "vfov", "width", "height", "near", "far"):
                 col.prop(s, name)
-        for name in ("candidate_spacing", "max_cameras", "target_coverage", "visibility"):
+        for name in ("candidate_spacing", "max_cameras", "target_coverage", "visibility", "memory_limit_gb", "threads"):
             col.prop(s, name)
 
 

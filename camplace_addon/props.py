@@ -72,6 +72,10 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
                              default=3, min=1, soft_max=16, max=64)
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
                                    default=0.999, min=0.001, max=1.0, subtype="FACTOR", precision=3)
+    memory_limit_gb: FloatProperty(name="Memory Limit", description="A plan that would need more memory (GB) refuses "
+                                   "with the estimate instead of running", default=8.0, min=0.001, soft_max=64.0, precision=3)
+    threads: IntProperty(name="Threads", description="Worker threads for the sight lines (0: one per CPU core)",
+                         default=0, min=0, soft_max=64)
     visibility: EnumProperty(name="Visibility", items=(
         ("embree", "Embree", "Fast sight-line table against the real meshes (default)"),
         ("voxel", "Voxel", "Fast sight-line table against obstacle voxels, the paper's obstacle model"),

@@ -134,6 +134,7 @@ def import_cell(context, path):
     s.width, s.height, s.near, s.far = cam.width, cam.height, cam.near, cam.far
     p = cell.planner
     s.max_cameras, s.target_coverage, s.visibility = p.max_cameras, p.target_coverage, p.visibility
+    s.memory_limit_gb, s.threads = p.memory_limit_gb, p.threads
     s.candidate_spacing = p.candidate_spacing
     scene["camplace_cell_name"] = cell.name
     scene_timing(scene, cell.steps, cell.period, float(cell.times[0]))

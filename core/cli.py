@@ -81,7 +81,6 @@ def _print_cameras(result, out=None):
 
 def cmd_plan(args, bar) -> int:
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
-    check_dense(cell.grid, cell.steps, support_radius(cell.importance), cell.planner.memory_limit_gb)
     t0 = time.perf_counter()
     prepared = _prepared(args, cell, bar)
     imp = importance_for(prepared)
@@ -100,7 +99,6 @@ def cmd_plan(args, bar) -> int:
 def cmd_evaluate(args, bar) -> int:
     cell = _cell(args)
     poses, names = read_camera_file(args.cameras)
-    check_dense(cell.grid, cell.steps, support_radius(cell.importance), cell.planner.memory_limit_gb)
     # Evaluating a few cameras needs no candidate sight-line table.
     prepared = prepare(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper")), bar)
     prepared.cell = cell

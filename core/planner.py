@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .budget import check_table
+from .budget import check_dense, check_table
 from .camera import CameraPose, frustum_test, look_at
 from .coverage import coverage_per_step, importance_centre, relative_coverage
 from .errors import CellError
@@ -87,10 +87,11 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     timings = {}
     t0 = time.perf_counter()
     candidates, owner = candidate_positions(cell)
+    need = support_radius(cell.importance, registry)
+    check_dense(cell.grid, cell.steps, max(need, radius or 0.0), cell.planner.memory_limit_gb)
     if occupancy is None:
         occupancy = compute_occupancy(cell, progress)
     timings["occupancy"] = time.perf_counter() - t0
-    need = support_radius(cell.importance, registry)
     t0 = time.perf_counter()
     if support is None or support.radius + 1e-12 < max(need, radius or 0.0):
         support = build_support(cell.grid, occupancy, max(need, radius or 0.0))

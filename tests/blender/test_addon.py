@@ -58,6 +58,10 @@ def _snapshot():
     return sorted((o.name, tuple(round(v, 9) for v in o.matrix_world.translation)) for o in bpy.data.objects)
 
 
+def core_cell_planner():
+    return load_cell(CELL).planner
+
+
 def test_import_cell_creates_objects(arm2):
     roles = {}
     for obj in arm2.objects:
@@ -73,6 +77,7 @@ def test_import_cell_creates_objects(arm2):
     s = arm2.camplace
     assert s.steps == 12 and s.voxel_size == pytest.approx(0.1) and s.camera_preset == "d435-depth"
     assert s.max_cameras == 3 and s.target_coverage == pytest.approx(0.999)
+    assert s.memory_limit_gb == pytest.approx(core_cell_planner().memory_limit_gb) and s.threads == 0
     # The keyframed rigid transforms reproduce the core's hazard vertices at every step.
     core_cell = load_cell(CELL)
     cell = extract.extract_workcell(bpy.context)
@@ -171,6 +176,17 @@ def test_bad_input_reported_scene_unchanged(arm2, role):
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value)
     assert _snapshot() == before and arm2.frame_current == 4
+    assert bpy.data.collections.get(scene_build.RESULTS) is None
+
+
+def test_memory_limit_refuses_with_the_estimate(arm2):
+    compute.clear_cache()      # a session-cached plan state would not allocate anything new
+    arm2.camplace.memory_limit_gb = 0.001
+    before = _snapshot()
+    with pytest.raises(RuntimeError, match="above the memory limit of 0.001 GB") as info:
+        bpy.ops.camplace.plan()
+    assert "Traceback" not in str(info.value)
+    assert _snapshot() == before
     assert bpy.data.collections.get(scene_build.RESULTS) is None
 
 
