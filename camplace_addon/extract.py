@@ -138,7 +138,22 @@ def camera_model_from(settings):
 
 
 def importance_params_from(settings):
-    return core("workcell").ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v))
+    import json
+
+    workcell, errors = core("workcell"), core("errors")
+    registry = core("importance").builtin_registry()
+    extra = []
+    for f in settings.functions:
+        if f.name not in registry:
+            raise errors.CellError(f"classification function {f.name!r} is not registered; known: {sorted(registry)}")
+        try:
+            params = json.loads(f.params or "{}")
+        except json.JSONDecodeError as exc:
+            raise errors.CellError(f"classification function {f.name!r}: parameters are not a JSON object ({exc})") from None
+        if not isinstance(params, dict):
+            raise errors.CellError(f"classification function {f.name!r}: parameters must be a JSON object like {{\"l_max\": 0.3}}")
+        extra.append(workcell.ClassificationTerm(f.name, _r(f.weight), tuple(sorted(params.items()))))
+    return workcell.ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v), tuple(extra))
 
 
 def planner_settings_from(settings):

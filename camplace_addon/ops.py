@@ -293,7 +293,34 @@ class CAMPLACE_OT_import_cell(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (CAMPLACE_OT_add_workspace, CAMPLACE_OT_add_mount_volume, CAMPLACE_OT_add_access_plane,
+class CAMPLACE_OT_function_add(bpy.types.Operator):
+    """Add a further classification function (eq. 4) from the core's registry"""
+    bl_idname = "camplace.function_add"
+    bl_label = "Add Classification Function"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        context.scene.camplace.functions.add()
+        return {"FINISHED"}
+
+
+class CAMPLACE_OT_function_remove(bpy.types.Operator):
+    """Remove a further classification function"""
+    bl_idname = "camplace.function_remove"
+    bl_label = "Remove Classification Function"
+    bl_options = {"REGISTER", "UNDO"}
+    index: bpy.props.IntProperty()
+
+    def execute(self, context):
+        functions = context.scene.camplace.functions
+        if not 0 <= self.index < len(functions):
+            self.report({"ERROR"}, f"no classification function #{self.index + 1}")
+            return {"CANCELLED"}
+        functions.remove(self.index)
+        return {"FINISHED"}
+
+
+CLASSES = (CAMPLACE_OT_function_add, CAMPLACE_OT_function_remove, CAMPLACE_OT_add_workspace, CAMPLACE_OT_add_mount_volume, CAMPLACE_OT_add_access_plane,
            CAMPLACE_OT_add_worker_zone, CAMPLACE_OT_mark_hazard, CAMPLACE_OT_mark_static, CAMPLACE_OT_plan,
            CAMPLACE_OT_compute_importance,
            CAMPLACE_OT_evaluate, CAMPLACE_OT_import_cell)

@@ -46,6 +46,15 @@ class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
                 col.prop(s, name)
         for name in ("candidate_spacing", "max_cameras", "target_coverage", "visibility", "memory_limit_gb", "threads"):
             col.prop(s, name)
+        box = layout.box()
+        box.label(text="Further classification functions")
+        for i, f in enumerate(s.functions):
+            row = box.row(align=True)
+            row.prop(f, "name", text="")
+            row.prop(f, "weight", text="w")
+            row.prop(f, "params", text="")
+            row.operator("camplace.function_remove", text="", icon="X").index = i
+        box.operator("camplace.function_add", icon="ADD")
 
 
 class CAMPLACE_PT_results(_Panel, bpy.types.Panel):

@@ -45,6 +45,16 @@ class CamPlaceWaypoint(bpy.types.PropertyGroup):
     joints: CollectionProperty(type=CamPlaceJointValue)
 
 
+class CamPlaceFunction(bpy.types.PropertyGroup):
+    """A further classification function of eq. 4, by its name in the core's registry."""
+
+    name: StringProperty(name="Function", description="Registered classification function, e.g. impact_energy",
+                         default="impact_energy")
+    weight: FloatProperty(name="Weight", description="w_i of eq. 4", default=1.0, min=0.0)
+    params: StringProperty(name="Parameters", description='JSON object of the function\'s parameters, e.g. {"l_max": 0.3}',
+                           default="{}")
+
+
 class CamPlaceSettings(bpy.types.PropertyGroup):
     """Planner settings of one scene (``bpy.context.scene.camplace``)."""
 
@@ -72,6 +82,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
                              default=3, min=1, soft_max=16, max=64)
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
                                    default=0.999, min=0.001, max=1.0, subtype="FACTOR", precision=3)
+    functions: CollectionProperty(type=CamPlaceFunction)
     memory_limit_gb: FloatProperty(name="Memory Limit", description="A plan that would need more memory (GB) refuses "
                                    "with the estimate instead of running", default=8.0, min=0.001, soft_max=64.0, precision=3)
     threads: IntProperty(name="Threads", description="Worker threads for the sight lines (0: one per CPU core)",
@@ -87,7 +98,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     waypoints: CollectionProperty(type=CamPlaceWaypoint)
 
 
-CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceSettings)
+CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceFunction, CamPlaceSettings)
 
 
 def register_extra() -> None:

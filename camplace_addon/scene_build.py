@@ -7,6 +7,8 @@ is drawn as wire (helpers) so it is recognisable in the viewport.
 
 from __future__ import annotations
 
+import json
+
 import math
 import warnings
 
@@ -124,6 +126,10 @@ def import_cell(context, path):
     s.voxel_size = cell.grid.voxel_size
     s.steps = cell.steps
     s.l_d, s.l_v, s.w_d, s.w_v = cell.importance.l_d, cell.importance.l_v, cell.importance.w_d, cell.importance.w_v
+    s.functions.clear()
+    for term in cell.importance.extra:
+        item = s.functions.add()
+        item.name, item.weight, item.params = term.name, term.weight, json.dumps(dict(term.params))
     cam = cell.camera
     presets = core("camera").PRESETS
     if cam.name in presets and presets[cam.name] == cam:

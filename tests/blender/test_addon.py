@@ -179,6 +179,25 @@ def test_bad_input_reported_scene_unchanged(arm2, role):
     assert bpy.data.collections.get(scene_build.RESULTS) is None
 
 
+def test_further_classification_functions_round_trip(tmp_path):
+    text = CELL.read_text() + '\n[[importance.functions]]\nname = "impact_energy"\nweight = 0.5\nparams = { l_max = 0.3 }\n'
+    cell_file = tmp_path / "cell.toml"
+    cell_file.write_text(text.replace('urdf = "arm2.urdf"', f'urdf = "{(CELL.parent / "arm2.urdf").as_posix()}"'))
+    assert bpy.ops.camplace.import_cell(filepath=str(cell_file)) == {"FINISHED"}
+    s = bpy.context.scene.camplace
+    assert [(f.name, f.weight) for f in s.functions] == [("impact_energy", 0.5)]
+    assert extract.extract_workcell(bpy.context).importance == load_cell(cell_file).importance
+    s.functions[0].params = "{not json"
+    with pytest.raises(Exception, match="not a JSON object"):
+        extract.extract_workcell(bpy.context)
+    s.functions[0].params = "{}"
+    s.functions[0].name = "heat"
+    with pytest.raises(Exception, match="'heat' is not registered"):
+        extract.extract_workcell(bpy.context)
+    assert bpy.ops.camplace.function_remove(index=0) == {"FINISHED"}
+    assert bpy.ops.camplace.function_add() == {"FINISHED"} and len(s.functions) == 1
+
+
 def test_memory_limit_refuses_with_the_estimate(arm2):
     compute.clear_cache()      # a session-cached plan state would not allocate anything new
     arm2.camplace.memory_limit_gb = 0.001
