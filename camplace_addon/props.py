@@ -83,7 +83,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
                                    default=0.999, min=0.001, max=1.0, subtype="FACTOR", precision=3)
     functions: CollectionProperty(type=CamPlaceFunction)
-    memory_limit_gb: FloatProperty(name="Memory Limit", description="A plan that would need more memory (GB) refuses "
+    memory_limit_gb: FloatProperty(name="Memory Limit (GB)", description="A plan that would need more memory (GB) refuses "
                                    "with the estimate instead of running", default=8.0, min=0.001, soft_max=64.0, precision=3)
     threads: IntProperty(name="Threads", description="Worker threads for the sight lines (0: one per CPU core)",
                          default=0, min=0, soft_max=64)
