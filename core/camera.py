@@ -196,13 +196,6 @@ def quaternion_to_matrix(q) -> np.ndarray:
     ])
 
 
-def camera_frame_coords(pose: CameraPose, points: np.ndarray) -> np.ndarray:
-    """Points (n, 3) in the camera's (right, up, depth-along-axis) coordinates (m)."""
-    d = np.asarray(points, float) - np.asarray(pose.position, float)
-    basis = np.column_stack([pose.right, np.asarray(pose.up, float), np.asarray(pose.forward, float)])
-    return d @ basis
-
-
 def frustum_test(model: CameraModel, positions, forwards, ups, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:
     """Bool (P, n): which of ``points`` (n, 3) each of P poses has inside its frustum.
 

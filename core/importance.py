@@ -49,14 +49,6 @@ class ClassificationFunction:
     description: str = ""
 
 
-def offsets_within(radius: float, voxel_size: float) -> np.ndarray:
-    """Integer offsets (m, 3) of voxels whose centres lie strictly closer than ``radius``."""
-    r = int(np.ceil(radius / voxel_size))
-    ax = np.arange(-r, r + 1)
-    off = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
-    return off[np.linalg.norm(off * voxel_size, axis=1) < radius]
-
-
 def kernel_grid(radius: float, voxel_size: float):
     """Offset vectors r (2R+1, 2R+1, 2R+1, 3) in m and their lengths, R = ceil(radius / size)."""
     r = int(np.ceil(radius / voxel_size))

@@ -188,10 +188,6 @@ class OcclusionTable:
         b = self.bits[t] if rows is None else self.bits[t][rows]
         return np.unpackbits(b, axis=1, count=count).astype(bool)
 
-    @property
-    def nbytes(self) -> int:
-        return int(sum(b.nbytes for b in self.bits))
-
 
 def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, threads: int = 0,
                     progress=None, geometry: EmbreeGeometry | None = None, block: int = 64) -> OcclusionTable:
