@@ -95,6 +95,12 @@ def cmd_evaluate(args, context):
 
 
 def cmd_import_cell(args, context):
+    if not bpy.data.filepath:
+        # No .blend was given: this makes a new file, so start it empty rather than with the
+        # factory cube, camera and light (which would hide the cell). A user's own file is
+        # never emptied.
+        bpy.ops.wm.read_homefile(use_empty=True)
+        context = bpy.context
     cell = scene_build.import_cell(context, args.cell)
     bpy.ops.wm.save_as_mainfile(filepath=args.save)
     print(f"camplace: imported {cell.name} into {args.save}")

@@ -224,6 +224,8 @@ def test_cli_import_cell_then_plan_and_evaluate(tmp_path):
     blend = tmp_path / "arm2.blend"
     assert cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
     bpy.ops.wm.open_mainfile(filepath=str(blend))
+    # A new file starts empty: no factory cube hiding the cell.
+    assert not {"Cube", "Light", "Camera"} & set(bpy.data.objects.keys())
     out = tmp_path / "plan"
     saved = tmp_path / "planned.blend"
     assert cli.main(["plan", "--max-cameras", "2", "--out", str(out), "--save", str(saved)]) == 0
