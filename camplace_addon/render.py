@@ -93,7 +93,7 @@ def _voxels(context, scene, view):
         k = imp.importance
         flat = np.flatnonzero(k[t].reshape(-1) > 0)
         mesh = scene_build._voxel_cubes("CamPlace Render Voxels", cell.grid.centers_of(flat), size,
-                                        k[t].reshape(-1)[flat] / (float(k.max()) or 1.0))
+                                        scene_build.importance_shade(k[t].reshape(-1)[flat], float(k.max())))
         return [_coloured_object(scene, "CamPlace Render Voxels", mesh)]
     cams = _result_cameras()
     if not cams:

@@ -266,6 +266,12 @@ def importance_colours(x: np.ndarray) -> np.ndarray:
     return np.hstack([rgb, np.ones((len(rgb), 1))])
 
 
+def importance_shade(values: np.ndarray, peak: float) -> np.ndarray:
+    """Colour-scale position 0..1 of importance values: √(k / peak), so the many voxels with a
+    small share of the peak do not all look white (the demo's figures use the same scale)."""
+    return np.sqrt(np.clip(np.asarray(values, float) / (peak or 1.0), 0.0, 1.0))
+
+
 def clear_importance():
     coll = bpy.data.collections.get(IMPORTANCE)
     if coll is None:
@@ -317,9 +323,11 @@ def _importance_material():
 def write_importance(scene, cell, imp, frames):
     """One object per step ("CamPlace Importance 003"), visible only during its step's frames.
 
-    Each holds a cube per voxel with importance > 0 at that step, coloured by importance / max over
-    the cycle (white → green → red) through the colour attribute "importance" (Solid view: Attribute
-    colour; the material "CamPlace Importance" shows it when rendering).
+    Each holds a cube per voxel with importance > 0 at that step, coloured by √(importance / max over
+    the cycle) (white → green → red, the paper's Fig. 1 scale; the square root keeps the many
+    low-importance voxels from all looking white, as in the demo's figure) through the colour
+    attribute "importance" (Solid view: Attribute colour; the material "CamPlace Importance" shows it
+    when rendering).
     """
     clear_importance()
     coll = _collection(scene, IMPORTANCE)
@@ -332,7 +340,7 @@ def write_importance(scene, cell, imp, frames):
     for t in range(steps):
         flat = np.flatnonzero(k[t].reshape(-1) > 0)
         mesh = _voxel_cubes(f"{IMPORTANCE} {t:03d}", cell.grid.centers_of(flat), cell.grid.voxel_size * 0.9,
-                            k[t].reshape(-1)[flat] / peak)
+                            importance_shade(k[t].reshape(-1)[flat], peak))
         mesh.materials.append(mat)
         obj = bpy.data.objects.new(f"{IMPORTANCE} {t:03d}", mesh)
         obj["camplace_role"] = IMPORTANCE_ROLE

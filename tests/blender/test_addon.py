@@ -481,3 +481,10 @@ def test_import_urdf_errors_leave_scene_unchanged(tmp_path, bad):
         bpy.ops.camplace.import_urdf(filepath=str(path))
     assert "Traceback" not in str(info.value)
     assert (_snapshot(), sorted(bpy.data.collections.keys()), sorted(bpy.data.meshes.keys())) == before
+
+
+def test_importance_colour_scale():
+    shade = scene_build.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
+    np.testing.assert_allclose(shade, [0.0, 0.25, 0.5, 1.0])
+    rgba = scene_build.importance_colours(np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(rgba[:, :3], [[1, 1, 1], [0, 1, 0], [1, 0, 0]])   # white → green → red
