@@ -114,7 +114,7 @@ def _message(exc) -> str:
 class _Threaded:
     """Extract on the main thread, compute in a worker thread (Esc cancels), write on the main thread.
 
-    Subclasses give ``work(cell, progress)`` (no bpy there) and ``write(context, cell, result)``.
+    Every subclass defines ``work(cell, progress)`` (no bpy there) and ``write(context, cell, result)``.
     In background mode (no window) the same runs synchronously from ``execute``.
     """
 
@@ -122,12 +122,6 @@ class _Threaded:
     _timer = None
     _cell = None
     _frames = None
-
-    def work(self, cell, progress):
-        raise NotImplementedError
-
-    def write(self, context, cell, result):
-        raise NotImplementedError
 
     def _extract(self, context):
         try:
