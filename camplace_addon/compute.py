@@ -76,9 +76,7 @@ def run_plan(cell, progress=None):
 def run_evaluate(cell, poses, names, progress=None):
     """(Prepared, Plan) coverage of given poses, as ``camplace evaluate`` computes it."""
     planner = core("planner")
-    paper = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
-    prepared = planner.prepare(paper, progress)
-    prepared.cell = cell
+    prepared = planner.prepare(cell, progress, trace_candidates=False)
     return prepared, planner.evaluate(prepared, list(poses), names=list(names), progress=progress)
 
 

@@ -199,17 +199,23 @@ def pixel_aspect(model):
     return (1.0, ratio) if ratio >= 1.0 else (1.0 / ratio, 1.0)
 
 
-def clear_results(scene):
-    """Remove CamPlace's own result cameras (never user objects in the collection)."""
-    coll = bpy.data.collections.get(RESULTS)
+def _clear_own(collection_name: str, role: str, datablocks) -> None:
+    """Remove CamPlace's own objects of ``role`` from a collection (never a user's object there),
+    and their data when nothing else uses it."""
+    coll = bpy.data.collections.get(collection_name)
     if coll is None:
         return
     for obj in list(coll.objects):
-        if obj.get("camplace_role") == RESULT_ROLE:
+        if obj.get("camplace_role") == role:
             data = obj.data
             bpy.data.objects.remove(obj, do_unlink=True)
             if data is not None and data.users == 0:
-                bpy.data.cameras.remove(data)
+                datablocks.remove(data)
+
+
+def clear_results(scene):
+    """Remove CamPlace's own result cameras (never user objects in the collection)."""
+    _clear_own(RESULTS, RESULT_ROLE, bpy.data.cameras)
 
 
 def write_plan(scene, cell, plan):
@@ -273,15 +279,7 @@ def importance_shade(values: np.ndarray, peak: float) -> np.ndarray:
 
 
 def clear_importance():
-    coll = bpy.data.collections.get(IMPORTANCE)
-    if coll is None:
-        return
-    for obj in list(coll.objects):
-        if obj.get("camplace_role") == IMPORTANCE_ROLE:
-            data = obj.data
-            bpy.data.objects.remove(obj, do_unlink=True)
-            if data is not None and data.users == 0:
-                bpy.data.meshes.remove(data)
+    _clear_own(IMPORTANCE, IMPORTANCE_ROLE, bpy.data.meshes)
 
 
 def _voxel_cubes(name, centres, size, values):

@@ -7,7 +7,6 @@ the fix), 1 internal error (a bug: the traceback is printed).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -99,9 +98,7 @@ def cmd_plan(args, bar) -> int:
 def cmd_evaluate(args, bar) -> int:
     cell = _cell(args)
     poses, names = read_camera_file(args.cameras)
-    # Evaluating a few cameras needs no candidate sight-line table.
-    prepared = prepare(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper")), bar)
-    prepared.cell = cell
+    prepared = prepare(cell, bar, trace_candidates=False)
     result = evaluate(prepared, poses, names=names, progress=bar)
     if bar:
         bar.close()
@@ -117,7 +114,7 @@ def cmd_info(args, bar) -> int:
     radius = support_radius(cell.importance)
     dense = check_dense(cell.grid, cell.steps, radius, cell.planner.memory_limit_gb)
     candidates, owner = candidate_positions(cell)
-    prepared = prepare(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper")), bar)
+    prepared = prepare(cell, bar, trace_candidates=False)
     if bar:
         bar.close()
     s = prepared.support

@@ -78,11 +78,12 @@ def _geometry(cell: Workcell, occupancy: Occupancy) -> EmbreeGeometry:
 
 def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy | None = None,
             table: OcclusionTable | None = None, radius: float | None = None,
-            support: Support | None = None) -> Prepared:
-    """Occupancy, support, candidates and (method ``embree``) the sight-line table.
+            support: Support | None = None, trace_candidates: bool = True) -> Prepared:
+    """Occupancy, support, candidates and (methods ``embree``/``voxel``) the sight-line table.
 
     ``occupancy``/``table``/``support`` may come from a cache; ``radius`` (m) widens the support so later
-    re-plans with larger thresholds can reuse it.
+    re-plans with larger thresholds can reuse it. ``trace_candidates=False`` skips the candidates'
+    sight-line table: enough for :func:`evaluate` of a few given cameras, not for :func:`plan`.
     """
     timings = {}
     t0 = time.perf_counter()
@@ -101,9 +102,9 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     t0 = time.perf_counter()
     geometry = None
     if cell.planner.visibility in ("embree", "voxel"):
-        check_table(len(candidates), support, sum(len(b.faces) for b in cell.hazards), cell.planner.memory_limit_gb)
         geometry = _geometry(cell, occupancy)
-        if table is None:
+        if table is None and trace_candidates:
+            check_table(len(candidates), support, sum(len(b.faces) for b in cell.hazards), cell.planner.memory_limit_gb)
             table = occlusion_table(cell, support, candidates, cell.planner.threads, progress, geometry)
     timings["sight_lines"] = time.perf_counter() - t0
     return Prepared(cell, occupancy, support, candidates, owner, table, timings, geometry)
@@ -220,6 +221,8 @@ def plan(prepared: Prepared, importance: ImportanceMap | None = None, max_camera
     limit, or when no candidate adds anything. Ties go to the lowest candidate index.
     """
     cell, support = prepared.cell, prepared.support
+    if cell.planner.visibility != "paper" and prepared.table is None:
+        raise ValueError("plan() needs the candidates' sight-line table: prepare(..., trace_candidates=True)")
     max_cameras = max_cameras or cell.planner.max_cameras
     target = target_coverage if target_coverage is not None else cell.planner.target_coverage
     t_start = time.perf_counter()

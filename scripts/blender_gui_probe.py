@@ -12,11 +12,12 @@ import json
 import os
 import sys
 import time
-import traceback
 
 import bpy
 
-CATEGORY = "CamPlace"
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gui_common import CATEGORY, guarded, sidebar, step_to_category  # noqa: E402
+
 SETTLE_S = 3.0  # redraws after opening the sidebar, before the screenshot
 TIMEOUT_S = 120.0
 
@@ -34,23 +35,8 @@ def view3d_areas():
                 yield window, area
 
 
-def guarded(fn):
-    """Timer callbacks that quit Blender with status 1 on any exception (not leave it hanging)."""
-
-    def wrapper():
-        try:
-            return fn()
-        except Exception:
-            traceback.print_exc()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(1)
-
-    return wrapper
 
 
-def sidebar(area):
-    return next(r for r in area.regions if r.type == "UI")
 
 
 @guarded
@@ -66,7 +52,6 @@ def open_sidebar():
     return None
 
 
-CATEGORY_WRITABLE = not bpy.types.Region.bl_rna.properties["active_panel_category"].is_readonly
 _cycles = 0
 
 
@@ -88,17 +73,7 @@ def select_category():
                            f"(active: {[sidebar(a).active_panel_category for _w, a in pending]})")
     _cycles += 1
     for window, area in pending:
-        ui = sidebar(area)
-        if CATEGORY_WRITABLE:
-            ui.active_panel_category = CATEGORY
-        else:
-            if not bpy.app.use_event_simulate:
-                raise RuntimeError("Blender < 5.0: start it with --enable-event-simulate")
-            x, y = ui.x + ui.width // 2, ui.y + 12
-            window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
-            window.event_simulate(type="TAB", value="PRESS", x=x, y=y, ctrl=True)
-            window.event_simulate(type="TAB", value="RELEASE", x=x, y=y, ctrl=True)
-        ui.tag_redraw()
+        step_to_category(window, sidebar(area))
     return 0.3
 
 

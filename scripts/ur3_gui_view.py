@@ -18,12 +18,13 @@ import math
 import os
 import sys
 import time
-import traceback
 
 import bpy
 from mathutils import Euler
 
-CATEGORY = "CamPlace"
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gui_common import CATEGORY, guarded, sidebar, step_to_category  # noqa: E402
+
 SETTLE_S = 3.0
 TIMEOUT_S = 240.0
 CAMERA_DISPLAY_SIZE = 0.4    # m; the cameras' icon (frustum) size in the viewport, this session only
@@ -37,16 +38,6 @@ STARTED = time.monotonic()
 state = {"tab_cycles": 0}
 
 
-def guarded(fn):
-    def wrapper():
-        try:
-            return fn()
-        except Exception:
-            traceback.print_exc()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(1)
-    return wrapper
 
 
 def view3d():
@@ -58,8 +49,6 @@ def view3d():
     return win, area, region
 
 
-def sidebar(area):
-    return next(r for r in area.regions if r.type == "UI")
 
 
 def importance_objects():
@@ -149,7 +138,6 @@ def set_view():
     return None
 
 
-CATEGORY_WRITABLE = not bpy.types.Region.bl_rna.properties["active_panel_category"].is_readonly
 
 
 @guarded
@@ -162,16 +150,7 @@ def select_category():
     if state["tab_cycles"] >= 20:
         raise RuntimeError(f"could not select the {CATEGORY!r} tab (active: {ui.active_panel_category!r})")
     state["tab_cycles"] += 1
-    if CATEGORY_WRITABLE:
-        ui.active_panel_category = CATEGORY
-    else:
-        if not bpy.app.use_event_simulate:
-            raise RuntimeError("Blender < 5.0: start it with --enable-event-simulate")
-        x, y = ui.x + ui.width // 2, ui.y + 12
-        win.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
-        win.event_simulate(type="TAB", value="PRESS", x=x, y=y, ctrl=True)
-        win.event_simulate(type="TAB", value="RELEASE", x=x, y=y, ctrl=True)
-    ui.tag_redraw()
+    step_to_category(win, ui)
     return 0.3
 
 
