@@ -28,13 +28,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from core.camera import look_at  # noqa: E402
-from core.cellfile import load_cell  # noqa: E402
-from core.cli import main as cli_main  # noqa: E402
-from core.planner import evaluate, importance_for, plan, prepare, score_orientations  # noqa: E402
-from core.visibility import occlusion_table  # noqa: E402
+from camplace.camera import look_at  # noqa: E402
+from camplace.cellfile import load_cell  # noqa: E402
+from camplace.cli import main as cli_main  # noqa: E402
+from camplace.planner import evaluate, importance_for, plan, prepare, score_orientations  # noqa: E402
+from camplace.visibility import occlusion_table  # noqa: E402
 
 
 def timed(fn, *args, **kw):

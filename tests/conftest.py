@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from core.grid import Grid
-from core.workcell import HazardBody, MountVolume, PlannerSettings, TriMesh, Workcell
+from camplace.grid import Grid
+from camplace.workcell import HazardBody, MountVolume, PlannerSettings, TriMesh, Workcell
 
 DATA = Path(__file__).parent / "data"
 

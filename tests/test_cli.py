@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.cli import main
+from camplace.cli import main
 
 DATA = Path(__file__).parent / "data"
 CELL = DATA / "arm2_cell.toml"
@@ -152,6 +152,6 @@ def test_malformed_cameras_file(content, message, tmp_path, capsys):
 
 
 def test_console_script_exit_codes(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "core", "plan", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")],
+    proc = subprocess.run([sys.executable, "-m", "camplace", "plan", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "no such cell file" in proc.stderr and "Traceback" not in proc.stderr

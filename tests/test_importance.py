@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from core.grid import Grid
-from core.importance import (access_weight, builtin_registry, compute_importance, position_classification,
+from camplace.grid import Grid
+from camplace.importance import (access_weight, builtin_registry, compute_importance, position_classification,
                              register, ClassificationFunction, velocity_classification)
-from core.occupancy import compute_occupancy
-from core.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
+from camplace.occupancy import compute_occupancy
+from camplace.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
 
 from conftest import box_body, box_mesh, make_cell
 
@@ -119,7 +119,7 @@ def test_closed_mesh_fills_its_interior():
 
 
 def test_solid_face_on_a_voxel_boundary_marks_only_its_own_side():
-    from core.occupancy import static_occupancy
+    from camplace.occupancy import static_occupancy
 
     grid = Grid.from_bounds((0, 0, 0), (1, 1, 1), 0.1)
     below = box_mesh("floor", (0, 0, -0.5), (1, 1, 0.0))          # top face is the grid's floor

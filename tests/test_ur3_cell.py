@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.cellfile import load_cell
-from core.planner import candidate_positions, importance_for, plan, prepare
+from camplace.cellfile import load_cell
+from camplace.planner import candidate_positions, importance_for, plan, prepare
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_scenes" / "ur3_cell"
 sys.path.insert(0, str(SCENE))

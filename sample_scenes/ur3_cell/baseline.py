@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.camera import look_at
+from camplace.camera import look_at
 
 #: Default seed of the demo and the tests.
 SEED = 2023
@@ -110,7 +110,7 @@ def evaluate_baseline(prepared, importance, counts=(1, 2, 3), samples: int = 30,
     Each placement is scored with :func:`core.planner.evaluate` and the prepared cell's
     visibility method (for ``embree`` the sight lines of the new positions are traced afresh).
     """
-    from core.planner import evaluate
+    from camplace.planner import evaluate
 
     out = {}
     total, done = len(counts) * samples, 0
@@ -129,10 +129,7 @@ def evaluate_baseline(prepared, importance, counts=(1, 2, 3), samples: int = 30,
 
 
 def main(argv=None) -> int:
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-    from core.cellfile import load_cell
+    from camplace.cellfile import load_cell
 
     ap = argparse.ArgumentParser(description="Print the seeded intuitive placements of the UR3 cell.")
     ap.add_argument("--cell", type=Path, default=Path(__file__).with_name("cell.toml"))

@@ -28,17 +28,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
 import baseline as bl  # noqa: E402
-from core.cache import prepare_with_cache  # noqa: E402
-from core.cellfile import load_cell  # noqa: E402
-from core.export import importance_arrays, plan_document, write_outputs  # noqa: E402
-from core.planner import evaluate, importance_for, plan, prepare  # noqa: E402
-from core.progress import TerminalBar  # noqa: E402
+from camplace.cache import prepare_with_cache  # noqa: E402
+from camplace.cellfile import load_cell  # noqa: E402
+from camplace.export import importance_arrays, plan_document, write_outputs  # noqa: E402
+from camplace.planner import evaluate, importance_for, plan, prepare  # noqa: E402
+from camplace.progress import TerminalBar  # noqa: E402
 
 CELL = HERE / "cell.toml"
 COUNTS = (1, 2, 3)
