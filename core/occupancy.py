@@ -62,40 +62,207 @@ def _points_from_barycentric(vertices: np.ndarray, faces: np.ndarray, face_ids, 
     return np.einsum("...mkc,mk->...mc", tri, weights)
 
 
-def _is_closed(vertices: np.ndarray, faces: np.ndarray) -> bool:
-    """Every edge shared by exactly two faces (a watertight surface)."""
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return bool(np.all(counts == 2))
+def merge_coincident(vertices: np.ndarray, tol: float) -> np.ndarray:
+    """Index (V,) of a representative for every vertex: vertices closer than about ``tol`` (m)
+    share one. STL files repeat each vertex per triangle, and DAE/OBJ files duplicate vertices
+    along UV/normal seams; merging by position is what makes their edges match.
+
+    Positions are bucketed at ``tol`` twice, the second grid shifted by half a bucket, and the
+    two groupings are joined, so a pair that straddles a bucket boundary still merges.
+    """
+    v = np.asarray(vertices, float)
+    if len(v) == 0:
+        return np.zeros(0, np.int64)
+    label = np.arange(len(v))
+    groups = [np.unique(np.floor(v / tol + shift).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
+              for shift in (0.0, 0.5)]
+    while True:
+        before = label.copy()
+        for inv in groups:
+            low = np.full(inv.max() + 1, len(v))
+            np.minimum.at(low, inv, label)
+            label = low[inv]
+        if np.array_equal(label, before):
+            return label
 
 
-def _nudge_inward(vertices, faces, face_ids, points, distance: float):
+def _components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Connected-component label (F,) of every face (faces sharing a vertex are connected)."""
+    label = np.arange(n_vertices)
+    while True:
+        face_min = label[faces].min(axis=1)
+        new = label.copy()
+        np.minimum.at(new, faces, face_min[:, None])
+        new = new[new]                                   # pointer jumping: converges in few rounds
+        if np.array_equal(new, label):
+            break
+        label = new
+    return label[faces[:, 0]]
+
+
+def _closed_and_oriented(faces: np.ndarray) -> tuple:
+    """(closed, oriented) for a merged face list: closed when every undirected edge belongs to
+    exactly two faces; oriented when, in addition, each directed edge occurs once (consistent winding)."""
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    _, counts = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    closed = bool(len(counts)) and bool(np.all(counts == 2))
+    if not closed:
+        return False, False
+    _, dcounts = np.unique(directed, axis=0, return_counts=True)
+    return True, bool(np.all(dcounts == 1))
+
+
+@dataclass(frozen=True)
+class SolidParts:
+    """The closed pieces of a mesh, found on a position-merged copy (the original is untouched).
+
+    ``parts``: per closed, consistently wound component, (vertex ids into the ORIGINAL vertex
+    array (k, 3) per face, i.e. original faces re-indexed to merged representatives), its face
+    ids in the original face list, and the sign (+1/-1) of its enclosed volume (+1: outward
+    winding). ``closed_faces`` (F,) bool marks faces that bound a solid.
+    """
+
+    parts: tuple
+    closed_faces: np.ndarray
+
+    @property
+    def any(self) -> bool:
+        return bool(self.parts)
+
+
+def solid_parts(vertices: np.ndarray, faces: np.ndarray, tol: float | None = None) -> SolidParts:
+    """Closed components of a mesh (V, 3) / (F, 3) after merging coincident vertices.
+
+    A link mesh may hold several bodies (several URDF collision elements, or one file with
+    separate shells); each closed one is a solid even when others are open. A component whose
+    winding is inconsistent is re-wound with trimesh; if that fails it is left out (surface only).
+    ``tol`` defaults to 1e-6 of the bounding-box diagonal.
+    """
+    vertices = np.asarray(vertices, float)
+    faces = np.asarray(faces, np.int64)
+    closed_faces = np.zeros(len(faces), bool)
+    if len(faces) == 0:
+        return SolidParts((), closed_faces)
+    if tol is None:
+        diag = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+        tol = max(1e-6 * diag, 1e-12)
+    rep = merge_coincident(vertices, tol)
+    merged = rep[faces]
+    good = (merged[:, 0] != merged[:, 1]) & (merged[:, 1] != merged[:, 2]) & (merged[:, 2] != merged[:, 0])
+    ids = np.nonzero(good)[0]
+    if len(ids) == 0:
+        return SolidParts((), closed_faces)
+    comp = _components(merged[ids], len(vertices))
+    parts = []
+    for c in np.unique(comp):
+        fid = ids[comp == c]
+        f = merged[fid]
+        closed, oriented = _closed_and_oriented(f)
+        if not closed:
+            continue
+        if not oriented:
+            f = _rewind(vertices, f)
+            if f is None:
+                continue
+        sign = np.sign(_signed_volume(vertices, f))
+        if sign == 0:
+            continue
+        parts.append((f, fid, float(sign)))
+        closed_faces[fid] = True
+    return SolidParts(tuple(parts), closed_faces)
+
+
+def _rewind(vertices, faces):
+    """Consistently wound copy of a closed face list (trimesh), or None if it cannot be."""
+    import trimesh
+
+    used, local = np.unique(faces, return_inverse=True)
+    mesh = trimesh.Trimesh(vertices=vertices[used], faces=local.reshape(-1, 3), process=False)
+    try:
+        trimesh.repair.fix_winding(mesh)
+    except Exception:
+        return None
+    out = used[np.asarray(mesh.faces)]
+    return out if _closed_and_oriented(out) == (True, True) else None
+
+
+def _signed_volume(vertices, faces) -> float:
+    tri = vertices[faces]
+    return float(np.einsum("fk,fk->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0)
+
+
+def winding_number(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    """Generalised winding number (m,) of ``points`` w.r.t. a triangle mesh (solid angles,
+    Van Oosterom & Strackee): about ±1 inside a closed surface, 0 outside, whatever the
+    vertex numbering (it needs no matching edges, only consistent winding)."""
+    tri = vertices[faces]                                            # (F, 3, 3)
+    out = np.zeros(len(points))
+    step = max(1, chunk // max(1, len(faces)))
+    for s in range(0, len(points), step):
+        p = points[s:s + step]
+        a = tri[None, :, 0] - p[:, None]
+        b = tri[None, :, 1] - p[:, None]
+        c = tri[None, :, 2] - p[:, None]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        num = np.einsum("mfk,mfk->mf", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("mfk,mfk->mf", a, b) * lc
+               + np.einsum("mfk,mfk->mf", b, c) * la + np.einsum("mfk,mfk->mf", c, a) * lb)
+        out[s:s + step] = 2.0 * np.arctan2(num, den).sum(axis=1) / (4.0 * np.pi)
+    return out
+
+
+def _nudge_inward(vertices, faces, face_ids, points, distance: float, sign=None):
     """Move surface points ``distance`` (m) against their face's outward normal, and a millionth
-    of the way to their face's centroid (so points on edges and corners leave the edge too)."""
+    of the way to their face's centroid (so points on edges and corners leave the edge too).
+
+    ``sign`` (F,) is +1 where a face winds outward and -1 where inward (its solid's signed
+    volume), 0 for faces that bound no solid (those points stay put). Without it the sign of the
+    whole mesh's signed volume is used for every face."""
     tri = vertices[:, faces]                                      # (T, F, 3, 3)
     centroid = tri.mean(axis=2)[:, face_ids]
     normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
-    # Signed volume tells whether the faces wind outward (positive) or inward.
-    volume = np.einsum("tfk,tfk->t", tri[:, :, 0], normal) / 6.0
     length = np.linalg.norm(normal, axis=-1, keepdims=True)
-    unit = np.where(length > 0, normal / np.maximum(length, 1e-300), 0.0) * np.sign(volume)[:, None, None]
-    return points + 1e-6 * (centroid - points) - distance * unit[:, face_ids]
+    unit = np.where(length > 0, normal / np.maximum(length, 1e-300), 0.0)
+    if sign is None:
+        volume = np.einsum("tfk,tfk->t", tri[:, :, 0], normal) / 6.0
+        unit = unit * np.sign(volume)[:, None, None]
+        moved = np.ones(len(face_ids), bool)
+    else:
+        unit = unit * np.asarray(sign, float)[None, :, None]
+        moved = np.asarray(sign)[face_ids] != 0
+    shift = 1e-6 * (centroid - points) - distance * unit[:, face_ids]
+    return points + shift * moved[None, :, None]
 
 
-def interior_lattice(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> np.ndarray:
-    """Points (m, 3) of a cubic lattice of ``spacing`` inside a closed mesh (V, 3).
+def interior_lattice(vertices: np.ndarray, faces: np.ndarray, spacing: float, solids: SolidParts | None = None) -> np.ndarray:
+    """Points (m, 3) of a cubic lattice of ``spacing`` inside the closed parts of a mesh (V, 3).
 
-    Inside-ness is decided by ray parity with trimesh (which uses Embree when installed).
+    The mesh may come unmerged (STL: three vertices per triangle) or with duplicated seams
+    (DAE/OBJ); :func:`solid_parts` finds its closed components on a merged copy. Inside-ness
+    is the generalised winding number of each closed component (|w| > 1/2), which does not
+    depend on how the file numbers its vertices. One lattice, anchored at the mesh's bounding
+    box, serves all components.
     """
-    import trimesh
-
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    axes = [np.arange(lo[a] + spacing / 2, hi[a], spacing) for a in range(3)]
-    if any(len(ax) == 0 for ax in axes):
+    vertices = np.asarray(vertices, float)
+    solids = solid_parts(vertices, faces) if solids is None else solids
+    if not solids.any:
         return np.zeros((0, 3))
-    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    return pts[mesh.contains(pts)]
+    lo = vertices.min(axis=0)
+    inside = []
+    for f, _, _ in solids.parts:
+        used = vertices[np.unique(f)]
+        clo, chi = used.min(axis=0), used.max(axis=0)
+        first = np.ceil((clo - lo) / spacing - 0.5)              # lattice = lo + (k + 1/2) spacing
+        last = np.floor((chi - lo) / spacing - 0.5)
+        if np.any(last < first):
+            continue
+        axes = [lo[a] + (np.arange(first[a], last[a] + 1) + 0.5) * spacing for a in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        inside.append(pts[np.abs(winding_number(pts, vertices, f)) > 0.5])
+    if not inside:
+        return np.zeros((0, 3))
+    pts = np.concatenate(inside)
+    return np.unique(pts, axis=0) if len(solids.parts) > 1 else pts
 
 
 def rigid_fit(src: np.ndarray, dst: np.ndarray):
@@ -116,13 +283,17 @@ def hazard_material_points(body: HazardBody, spacing: float):
     """
     face_ids, weights = surface_samples(body.vertices, body.faces, spacing)
     surface = _points_from_barycentric(body.vertices, body.faces, face_ids, weights)
-    if not _is_closed(body.vertices[0], body.faces):
+    solids = solid_parts(body.vertices[0], body.faces)
+    if not solids.any:
         return surface
     # A closed surface lying exactly on a voxel face (a table top at the grid's floor) would
     # otherwise mark the free voxel on its far side, and float rounding would do so only at
     # some points of the face; moving samples a hair inside the solid settles it.
-    surface = _nudge_inward(body.vertices, body.faces, face_ids, surface, 1e-4 * spacing)
-    inner0 = interior_lattice(body.vertices[0], body.faces, spacing)
+    sign = np.zeros(len(body.faces))
+    for _, fid, s in solids.parts:
+        sign[fid] = s
+    surface = _nudge_inward(body.vertices, body.faces, face_ids, surface, 1e-4 * spacing, sign)
+    inner0 = interior_lattice(body.vertices[0], body.faces, spacing, solids)
     if len(inner0) == 0:
         return surface
     inner = np.empty((body.steps, len(inner0), 3))
