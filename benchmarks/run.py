@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 from camplace.camera import look_at  # noqa: E402
 from camplace.cellfile import load_cell  # noqa: E402
 from camplace.cli import main as cli_main  # noqa: E402
-from camplace.planner import evaluate, importance_for, plan, prepare, score_orientations  # noqa: E402
-from camplace.visibility import occlusion_table  # noqa: E402
+from camplace.planner import evaluate, importance_for, plan, prepare  # noqa: E402
+from camplace.sight_lines import occlusion_table  # noqa: E402
 
 
 def timed(fn, *args, **kw):
@@ -127,8 +127,8 @@ def bench_orientations(cell, prepared) -> dict:
     centre = np.array([0.0, 0.0, 0.9])
     targets = [centre] + [centre + rng.uniform(-0.2, 0.2, 3) for _ in range(15)]
     sets = [[look_at(p, target) for p in prepared.candidates] for target in targets]
-    _, t1 = timed(score_orientations, prepared, sets[:1], weights)
-    _, t16 = timed(score_orientations, prepared, sets, weights)
+    _, t1 = timed(prepared.score, sets[:1], weights)
+    _, t16 = timed(prepared.score, sets, weights)
     sight = prepared.timings["sight_lines"]
     return {"score_1_orientation_s": t1, "score_16_orientations_s": t16, "sight_lines_s": sight,
             "cost_16_vs_1_including_sight_lines": (sight + t16) / (sight + t1)}

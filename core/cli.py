@@ -14,20 +14,14 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .budget import check_dense, paper_seconds, sight_line_seconds, table_bytes
-from .cache import prepare_with_cache
+from .cache import DiskCache
 from .cellfile import load_cell
 from .errors import Cancelled, CellError
-from .export import importance_arrays, plan_document, read_camera_file, write_outputs
-from .importance import support_radius
-from .planner import candidate_positions, evaluate, importance_for, plan, prepare
+from .export import read_camera_file, write_outputs
+from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, plan_cell, plan_files
+from .planner import builtin_optimizers
 from .progress import TerminalBar
 from .workcell import VISIBILITY_METHODS
-
-
-def default_cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "camplace"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--max-cameras", type=int, help="camera limit (default: the cell's planner.max_cameras)")
     p.add_argument("--target-coverage", type=float, help="stop at this coverage, fraction 0..1")
+    p.add_argument("--optimizer", choices=sorted(builtin_optimizers()), default="paper-greedy",
+                   help="how cameras are chosen (default paper-greedy: greedy with devaluation, as the paper)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p = sub.add_parser("evaluate", help="coverage of given cameras (a plan.json or a JSON list of poses)")
     common(p)
@@ -64,9 +60,8 @@ def _cell(args, **extra):
     return load_cell(args.cell, overrides)
 
 
-def _prepared(args, cell, bar):
-    cache = None if args.no_cache else (args.cache_dir or default_cache_dir())
-    return prepare_with_cache(cell, cache, bar)
+def _cache(args):
+    return None if args.no_cache else DiskCache(args.cache_dir or default_cache_dir())
 
 
 def _print_cameras(result, out=None):
@@ -80,64 +75,51 @@ def _print_cameras(result, out=None):
 
 def cmd_plan(args, bar) -> int:
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
-    t0 = time.perf_counter()
-    prepared = _prepared(args, cell, bar)
-    imp = importance_for(prepared)
-    result = plan(prepared, imp, progress=bar)
-    result.timings["total"] = time.perf_counter() - t0
-    write_outputs(args.out, {"plan.json": plan_document(cell, result),
-                             "importance.npz": importance_arrays(cell, prepared.occupancy, imp)})
+    run = plan_cell(cell, args.optimizer, cache=_cache(args), progress=bar)
+    write_outputs(args.out, plan_files(run))
     if bar:
         bar.close()
     if not args.quiet:
-        _print_cameras(result)
-        print(f"wrote {args.out / 'plan.json'} and {args.out / 'importance.npz'} in {result.timings['total']:.1f} s")
+        _print_cameras(run.plan)
+        print(f"wrote {args.out / 'plan.json'} and {args.out / 'importance.npz'} in {run.plan.timings['total']:.1f} s")
     return 0
 
 
 def cmd_evaluate(args, bar) -> int:
     cell = _cell(args)
     poses, names = read_camera_file(args.cameras)
-    prepared = prepare(cell, bar, trace_candidates=False)
-    result = evaluate(prepared, poses, names=names, progress=bar)
+    run = evaluate_cell(cell, poses, names, cache=_cache(args), progress=bar)
     if bar:
         bar.close()
     if args.out:
-        write_outputs(args.out, {"evaluation.json": plan_document(cell, result, kind="evaluation")})
+        write_outputs(args.out, evaluation_files(run))
     if not args.quiet:
-        _print_cameras(result)
+        _print_cameras(run.plan)
     return 0
 
 
 def cmd_info(args, bar) -> int:
     cell = _cell(args)
-    radius = support_radius(cell.importance)
-    dense = check_dense(cell.grid, cell.steps, radius, cell.planner.memory_limit_gb)
-    candidates, owner = candidate_positions(cell)
-    prepared = prepare(cell, bar, trace_candidates=False)
+    info = cell_info(cell, cache=_cache(args), progress=bar)
     if bar:
         bar.close()
-    s = prepared.support
-    max_step = int(max(s.offsets[1:] - s.offsets[:-1])) if s.steps else 0
-    tris = sum(len(b.faces) for b in cell.hazards)
-    threads = cell.planner.threads or (os.cpu_count() or 1)
-    mem = dense + table_bytes(len(candidates), s.pairs, len(s.union), max_step, tris, cell.steps)
+    g = info.grid_shape
     print(f"cell            {cell.name}  ({cell.source})")
-    print(f"grid            {cell.grid.shape[0]} x {cell.grid.shape[1]} x {cell.grid.shape[2]} = {cell.grid.size} voxels of {cell.grid.voxel_size} m")
-    print(f"cycle           {cell.steps} steps over {cell.period:g} s (dt = {cell.dt:.3f} s)")
-    print(f"hazard          {len(cell.hazards)} bodies, {tris} triangles; static: {len(cell.static)} meshes")
-    for v, vol in enumerate(cell.mount_volumes):
-        print(f"mount volume    {vol.name}: {int((owner == v).sum())} candidates at {vol.spacing} m")
-    print(f"candidates      {len(candidates)}")
-    print(f"support         {s.pairs} (step, voxel) pairs within {radius} m of the hazard, {len(s.union)} distinct voxels")
+    print(f"grid            {g[0]} x {g[1]} x {g[2]} = {g[0] * g[1] * g[2]} voxels of {info.voxel_size} m")
+    print(f"cycle           {info.steps} steps over {info.period:g} s (dt = {cell.dt:.3f} s)")
+    print(f"hazard          {info.hazard_bodies} bodies, {info.hazard_triangles} triangles; static: {info.static_meshes} meshes")
+    for name, count, spacing in info.candidates_per_volume:
+        print(f"mount volume    {name}: {count} candidates at {spacing} m")
+    print(f"candidates      {info.candidates}")
+    print(f"support         {info.support_pairs} (step, voxel) pairs within {info.support_radius} m of the hazard, "
+          f"{info.support_voxels} distinct voxels")
     print(f"camera          {cell.camera.name}: {cell.camera.hfov_deg}° x {cell.camera.vfov_deg}°, "
           f"{cell.camera.width}x{cell.camera.height}, {cell.camera.near}-{cell.camera.far} m")
-    print(f"memory (est.)   {mem / 1e9:.2f} GB (limit {cell.planner.memory_limit_gb:g} GB)")
-    est = sight_line_seconds(len(candidates), s.pairs, len(s.union), tris, cell.steps, threads)
-    print(f"time (est.)     embree sight lines ≤ {est:.0f} s with {threads} threads")
-    per = paper_seconds(1, cell.steps, cell.camera.width * cell.camera.height, cell.grid.shape)
+    print(f"memory (est.)   {info.memory_bytes / 1e9:.2f} GB peak (limit {info.memory_limit_gb:g} GB)")
+    print(f"time (est.)     embree sight lines ≤ {info.sight_line_seconds:.0f} s with {info.threads} threads")
+    per = info.paper_seconds_per_pose
     print(f"                paper visibility ≈ {per:.0f} s per camera pose; planning with it ≈ "
-          f"{per * len(candidates) * cell.planner.max_cameras:.0f} s")
+          f"{per * info.candidates * cell.planner.max_cameras:.0f} s")
     return 0
 
 

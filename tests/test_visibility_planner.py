@@ -9,7 +9,7 @@ from camplace.camera import CameraModel, camera_model, look_at, in_frustum, pose
 from camplace.coverage import relative_coverage
 from camplace.grid import Grid
 from camplace.planner import evaluate, importance_for, plan, prepare
-from camplace.visibility import paper_visible_voxels
+from camplace.paper_visibility import paper_visible_voxels
 from camplace.workcell import MountVolume
 
 from conftest import box_body, box_mesh, make_cell
@@ -161,7 +161,7 @@ def test_relative_coverage_is_eq7():
 
 
 def test_voxel_boundary_mesh_counts_exposed_faces():
-    from camplace.visibility import voxel_boundary_mesh
+    from camplace.obstacles import voxel_boundary_mesh
 
     grid = Grid.from_bounds((0, 0, 0), (0.4, 0.4, 0.4), 0.1)
     mask = np.zeros(grid.shape, bool)

@@ -32,10 +32,11 @@ ROOT = HERE.parents[1]
 import numpy as np  # noqa: E402
 
 import baseline as bl  # noqa: E402
-from camplace.cache import prepare_with_cache  # noqa: E402
+from camplace.cache import DiskCache  # noqa: E402
 from camplace.cellfile import load_cell  # noqa: E402
-from camplace.export import importance_arrays, plan_document, write_outputs  # noqa: E402
-from camplace.planner import evaluate, importance_for, plan, prepare  # noqa: E402
+from camplace.export import write_outputs  # noqa: E402
+from camplace.pipeline import evaluate_cell, plan_cell, plan_files  # noqa: E402
+from camplace.planner import evaluate  # noqa: E402
 from camplace.progress import TerminalBar  # noqa: E402
 
 CELL = HERE / "cell.toml"
@@ -61,12 +62,10 @@ def run(out: Path, cache_dir: Path | None, skip_paper: bool, samples: int, seed:
 
     t0 = time.perf_counter()
     cell = load_cell(CELL, overrides={"max_cameras": 3, "target_coverage": 1.0, "visibility": "embree"})
-    prepared = prepare_with_cache(cell, cache_dir, bar)
-    imp = importance_for(prepared)
-    result = plan(prepared, imp, max_cameras=3, target_coverage=1.0, progress=bar)
+    run_ = plan_cell(cell, cache=None if cache_dir is None else DiskCache(cache_dir), progress=bar)
+    prepared, imp, result = run_.prepared, run_.importance, run_.plan
     timings["plan_s"] = time.perf_counter() - t0
-    write_outputs(out, {"plan.json": plan_document(cell, result),
-                        "importance.npz": importance_arrays(cell, prepared.occupancy, imp)})
+    write_outputs(out, plan_files(run_))
     poses = [c.pose for c in result.cameras]
     if len(poses) != 3:
         raise RuntimeError(f"the planner stopped after {len(poses)} camera(s) ({result.stop_reason})")
@@ -86,8 +85,7 @@ def run(out: Path, cache_dir: Path | None, skip_paper: bool, samples: int, seed:
     if not skip_paper:
         t0 = time.perf_counter()
         pc = dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, visibility="paper"))
-        pp = prepare(pc, occupancy=prepared.occupancy)
-        paper = evaluate(pp, poses, imp, names=[c.name for c in result.cameras], progress=bar)
+        paper = evaluate_cell(pc, poses, [c.name for c in result.cameras], progress=bar).plan
         timings["paper_eval_s"] = time.perf_counter() - t0
     if bar:
         bar.close()

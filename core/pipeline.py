@@ -1,0 +1,168 @@
+"""The one pipeline every front end calls: cell → prepared geometry → importance → plan → files.
+
+``camplace plan|evaluate|info``, the Blender add-on (operators and ``--command camplace``) and
+the sample demos all go through these functions, so they share one cache (keyed by
+:func:`camplace.cache.geometry_key`), one memory-budget check (in :func:`camplace.planner.prepare`)
+and one progress/cancel protocol:
+
+- ``progress(stage: str, done: int, total: int)`` is called from the computing thread as work
+  advances; raising :class:`camplace.errors.Cancelled` from it aborts the run cleanly, and
+  nothing is written or cached for an aborted run.
+- Bad input raises :class:`camplace.errors.CellError` with a one-line message.
+
+Plug-in points: ``optimizer`` (any :class:`camplace.planner.Optimizer`, or the name of a built-in
+one) and the visibility method (any :class:`camplace.visibility.VisibilityMethod`, or
+``cell.planner.visibility``) — the sensor model.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .budget import check_dense, paper_seconds, sight_line_seconds, table_bytes
+from .cache import CachedState, geometry_key
+from .export import importance_arrays, plan_document
+from .importance import ImportanceMap, support_radius
+from .planner import (Optimizer, Plan, Prepared, candidate_positions, evaluate, importance_for, optimizer_named, plan,
+                      prepare)
+from .visibility import VisibilityMethod, visibility_method
+from .workcell import Workcell
+
+
+def default_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/camplace`` (else ``~/.cache/camplace``): where the command lines cache."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "camplace"
+
+
+@dataclass(frozen=True, eq=False)
+class PlanRun:
+    """One pipeline run: the cell, its prepared geometry, the importance map and the result."""
+
+    cell: Workcell
+    prepared: Prepared
+    importance: ImportanceMap
+    plan: Plan
+
+
+def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bool = True, registry=None,
+                 method: VisibilityMethod | None = None) -> Prepared:
+    """:func:`camplace.planner.prepare` through ``cache`` (a :class:`~camplace.cache.DiskCache`,
+    :class:`~camplace.cache.MemoryCache` or None).
+
+    A hit whose support is too narrow for the importance thresholds still reuses the occupancy;
+    whatever was computed anew (support, sight-line table) is stored back.
+    """
+    method = method or visibility_method(cell.planner.visibility)
+    need = support_radius(cell.importance, registry)
+    if cache is None:
+        prepared = prepare(cell, progress, registry, trace_candidates=trace_candidates, method=method)
+        prepared.timings["cache"] = "off"
+        return prepared
+    candidates, _ = candidate_positions(cell)
+    key = geometry_key(cell, candidates)
+    hit = cache.get(key)
+    occupancy = support = table = state = None
+    if hit is not None:
+        occupancy, state = hit.occupancy, hit.state
+        if hit.radius + 1e-12 >= need:
+            support, table = hit.support, hit.table
+    prepared = prepare(cell, progress, registry, occupancy=occupancy, table=table, support=support,
+                       trace_candidates=trace_candidates, method=method, state=state)
+    complete = support is not None and (table is not None or not (method.traces_candidates and trace_candidates))
+    prepared.timings["cache"] = "hit" if complete else "miss"
+    if not complete or hit.state is None:
+        cache.put(key, CachedState(prepared.occupancy, prepared.support, prepared.table, prepared.state))
+    return prepared
+
+
+def plan_cell(cell: Workcell, optimizer: str | Optimizer = "paper-greedy", cache=None, progress=None,
+              registry=None, method: VisibilityMethod | None = None) -> PlanRun:
+    """Plan cameras for ``cell`` with its planner settings (camera limit, target coverage)."""
+    t0 = time.perf_counter()
+    optimizer = optimizer_named(optimizer) if isinstance(optimizer, str) else optimizer
+    prepared = prepare_cell(cell, cache, progress, True, registry, method)
+    imp = importance_for(prepared, registry=registry)
+    result = plan(prepared, imp, progress=progress, optimizer=optimizer)
+    result.timings["total"] = time.perf_counter() - t0
+    return PlanRun(cell, prepared, imp, result)
+
+
+def evaluate_cell(cell: Workcell, poses, names=None, cache=None, progress=None, registry=None,
+                  method: VisibilityMethod | None = None) -> PlanRun:
+    """Coverage of given camera poses (an engineer's, or an earlier plan) in ``cell``."""
+    t0 = time.perf_counter()
+    prepared = prepare_cell(cell, cache, progress, False, registry, method)
+    imp = importance_for(prepared, registry=registry)
+    result = evaluate(prepared, list(poses), imp, names=list(names) if names else None, progress=progress)
+    result.timings["total"] = time.perf_counter() - t0
+    return PlanRun(cell, prepared, imp, result)
+
+
+def plan_files(run: PlanRun) -> dict:
+    """{file name: content} of a plan's output set, for :func:`camplace.export.write_outputs`."""
+    return {"plan.json": plan_document(run.cell, run.plan),
+            "importance.npz": importance_arrays(run.cell, run.prepared.occupancy, run.importance)}
+
+
+def evaluation_files(run: PlanRun) -> dict:
+    """{file name: content} of an evaluation's output set."""
+    return {"evaluation.json": plan_document(run.cell, run.plan, kind="evaluation")}
+
+
+@dataclass(frozen=True)
+class CellInfo:
+    """Sizes and estimates of a cell, as ``camplace info`` prints them."""
+
+    grid_shape: tuple
+    voxel_size: float
+    steps: int
+    period: float
+    hazard_bodies: int
+    hazard_triangles: int
+    static_meshes: int
+    candidates_per_volume: tuple      # (name, count, spacing)
+    candidates: int
+    support_pairs: int
+    support_voxels: int
+    support_radius: float
+    memory_bytes: int                 # estimated peak of a plan
+    memory_limit_gb: float
+    threads: int
+    sight_line_seconds: float
+    paper_seconds_per_pose: float
+
+
+def cell_info(cell: Workcell, cache=None, progress=None, registry=None) -> CellInfo:
+    """Sizes, the estimated peak memory of a plan and time estimates (occupancy is computed)."""
+    radius = support_radius(cell.importance, registry)
+    dense = check_dense(cell.grid, cell.steps, radius, cell.planner.memory_limit_gb)
+    candidates, owner = candidate_positions(cell)
+    prepared = prepare_cell(cell, cache, progress, trace_candidates=False, registry=registry)
+    s = prepared.support
+    max_step = int(max(s.offsets[1:] - s.offsets[:-1])) if s.steps else 0
+    tris = sum(len(b.faces) for b in cell.hazards)
+    threads = cell.planner.threads or (os.cpu_count() or 1)
+    mem = dense + table_bytes(len(candidates), s.pairs, len(s.union), max_step, tris, cell.steps)
+    volumes = tuple((vol.name, int((owner == v).sum()), vol.spacing) for v, vol in enumerate(cell.mount_volumes))
+    return CellInfo(
+        grid_shape=tuple(cell.grid.shape), voxel_size=cell.grid.voxel_size, steps=cell.steps, period=cell.period,
+        hazard_bodies=len(cell.hazards), hazard_triangles=tris, static_meshes=len(cell.static),
+        candidates_per_volume=volumes, candidates=len(candidates), support_pairs=s.pairs, support_voxels=len(s.union),
+        support_radius=radius, memory_bytes=int(mem), memory_limit_gb=cell.planner.memory_limit_gb, threads=threads,
+        sight_line_seconds=sight_line_seconds(len(candidates), s.pairs, len(s.union), tris, cell.steps, threads),
+        paper_seconds_per_pose=paper_seconds(1, cell.steps, cell.camera.width * cell.camera.height, cell.grid.shape))
+
+
+def seen_voxels(run: PlanRun) -> np.ndarray:
+    """Bool (T, nx, ny, nz): the voxels the run's camera set sees at each step."""
+    cell, support = run.cell, run.prepared.support
+    out = np.zeros((cell.steps, cell.grid.size), bool)
+    steps = np.repeat(np.arange(support.steps), np.diff(support.offsets))
+    out[steps[run.plan.seen], support.voxels[run.plan.seen]] = True
+    return out.reshape((cell.steps,) + tuple(cell.grid.shape))
