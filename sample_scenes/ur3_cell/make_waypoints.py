@@ -224,19 +224,22 @@ def axis_error_deg(axis, target=TOOL_DOWN) -> float:
     return float(np.degrees(np.arccos(c)))
 
 
-def solve_ik(chain, T_base, target_tip, seed, target_axis=TOOL_DOWN, iters=300):
+def solve_ik(chain, T_base, target_tip, seed, target_axis=TOOL_DOWN, iters=300, tool_length=TOOL_LENGTH, limits=None):
     """Damped least squares on [tip position; tool axis].
 
     The orientation error is a x a* (no component about the tool axis), so the
     spin about the axis is left where the seed had it: the 6x6 solve asks for
     zero spin velocity, which is what keeps successive waypoints close.
+    ``tool_length`` is the tip offset along the flange z axis; with ``limits`` ((J, 2) rad) each
+    iterate is clipped into the joint limits (redundant arms such as the Panda need it).
+    Shared with other sample cells (``sample_scenes/panda_cell/panda_waypoints.py``).
     Returns (q, tip error m, axis error deg).
     """
     q = np.array(seed, float)
     lam = 0.02
     for _ in range(iters):
         T, axes = chain.fk(q, T_base)
-        tip, a = tip_and_axis(T)
+        tip, a = tip_and_axis(T, tool_length)
         e_p = target_tip - tip
         e_o = np.cross(a, target_axis)
         if np.linalg.norm(e_p) < 1e-9 and np.linalg.norm(e_o) < 1e-9 and np.dot(a, target_axis) > 0:
@@ -253,8 +256,10 @@ def solve_ik(chain, T_base, target_tip, seed, target_axis=TOOL_DOWN, iters=300):
         if step > 0.2:  # keep each iteration local so the solution stays on the seed's branch
             dq *= 0.2 / step
         q = q + dq
+        if limits is not None:
+            q = np.clip(q, limits[:, 0], limits[:, 1])
     T, _ = chain.fk(q, T_base)
-    tip, a = tip_and_axis(T)
+    tip, a = tip_and_axis(T, tool_length)
     return q, float(np.linalg.norm(tip - target_tip)), axis_error_deg(a, target_axis)
 
 
