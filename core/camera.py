@@ -74,23 +74,35 @@ def camera_model(name: str = "d435-depth", **overrides) -> CameraModel:
     return validate_camera_model(model)
 
 
+def _real(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
+        and math.isfinite(value)
+
+
 def validate_camera_model(model: CameraModel) -> CameraModel:
-    """Return a copy with proper types, or raise :class:`CellError` naming the bad field."""
-    try:
-        model = replace(model, hfov_deg=float(model.hfov_deg), vfov_deg=float(model.vfov_deg),
-                        width=int(model.width), height=int(model.height),
-                        near=float(model.near), far=float(model.far))
-    except (TypeError, ValueError) as exc:
-        raise CellError(f"camera: fields must be numbers ({exc})") from None
+    """Return a copy with proper types, or raise :class:`CellError` naming the bad field.
+
+    Nothing is coerced: a width of 640.7 or a field of view of ``true`` is refused, not
+    truncated to 640 or read as 1°.
+    """
+    for key in ("width", "height"):
+        value = getattr(model, key)
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise CellError(f"camera.{key} = {value!r}: must be a whole number of pixels")
+        if not 1 <= value <= 100_000:
+            raise CellError(f"camera.{key} = {value}: must be between 1 and 100000 pixels")
+    for key in ("hfov_deg", "vfov_deg", "near", "far"):
+        value = getattr(model, key)
+        if not _real(value):
+            raise CellError(f"camera.{key} = {value!r}: must be a finite number")
     for key in ("hfov_deg", "vfov_deg"):
         value = getattr(model, key)
         if not 0.0 < value < 180.0:
-            raise CellError(f"camera.{key} = {value}: must be between 0 and 180 degrees")
-    if model.width < 1 or model.height < 1:
-        raise CellError(f"camera resolution {model.width}x{model.height}: width and height must be >= 1 pixel")
+            raise CellError(f"camera.{key} = {value}: must be between 0 and 180 degrees (exclusive)")
     if not 0.0 <= model.near < model.far:
-        raise CellError(f"camera depth range [{model.near}, {model.far}] m: need 0 <= near < far")
-    return model
+        raise CellError(f"camera.near = {model.near}, camera.far = {model.far}: need 0 <= near < far (m)")
+    return replace(model, hfov_deg=float(model.hfov_deg), vfov_deg=float(model.vfov_deg),
+                   width=int(model.width), height=int(model.height), near=float(model.near), far=float(model.far))
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,12 @@ indexed ``[i, j, k]`` (``[t, i, j, k]`` over time) with ``i`` along world x.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .budget import check_grid, grid_shape
 
 from .errors import CellError
 
@@ -23,17 +26,28 @@ class Grid:
 
     @staticmethod
     def from_bounds(min_corner, max_corner, voxel_size: float) -> "Grid":
-        """Grid covering [min, max] (m); the max side is rounded up to whole voxels."""
-        lo = np.asarray(min_corner, float)
-        hi = np.asarray(max_corner, float)
-        if not np.isfinite(voxel_size) or voxel_size <= 0:
+        """Grid covering [min, max] (m); the max side is rounded up to whole voxels.
+
+        The voxel counts are computed with Python integers and refused above
+        :data:`core.budget.MAX_VOXELS` before anything is allocated.
+        """
+        try:
+            voxel_size = float(voxel_size)
+            lo = tuple(float(v) for v in min_corner)
+            hi = tuple(float(v) for v in max_corner)
+        except (TypeError, ValueError):
+            raise CellError("grid.min / grid.max / grid.voxel_size: need numbers ([x, y, z] in metres, voxel edge in metres)") from None
+        if not math.isfinite(voxel_size) or voxel_size <= 0:
             raise CellError(f"grid.voxel_size = {voxel_size}: must be a positive length in metres (e.g. 0.05)")
-        if lo.shape != (3,) or hi.shape != (3,):
+        if len(lo) != 3 or len(hi) != 3:
             raise CellError("grid.min / grid.max: need three numbers each ([x, y, z] in metres)")
-        if np.any(hi <= lo):
-            raise CellError(f"grid: max {hi.tolist()} must exceed min {lo.tolist()} on every axis")
-        shape = np.ceil((hi - lo) / voxel_size - 1e-9).astype(int)
-        return Grid(tuple(float(v) for v in lo), float(voxel_size), tuple(int(n) for n in shape))
+        if not all(math.isfinite(v) for v in lo + hi):
+            raise CellError(f"grid: min {list(lo)} / max {list(hi)} must be finite numbers (m)")
+        if any(h <= l for l, h in zip(lo, hi)):
+            raise CellError(f"grid: max {list(hi)} must exceed min {list(lo)} on every axis; swap or fix the corners")
+        shape = grid_shape(lo, hi, voxel_size)
+        check_grid(shape, voxel_size)
+        return Grid(lo, voxel_size, tuple(int(n) for n in shape))
 
     @property
     def origin_array(self) -> np.ndarray:
@@ -42,7 +56,7 @@ class Grid:
     @property
     def size(self) -> int:
         """Number of voxels."""
-        return int(np.prod(self.shape))
+        return math.prod(int(n) for n in self.shape)
 
     @property
     def max_corner(self) -> np.ndarray:

@@ -36,17 +36,56 @@ class ClassificationInput:
 
 
 @dataclass(frozen=True)
+class Param:
+    """A parameter a classification function accepts: a finite number, > 0 when ``positive``
+    (every built-in parameter is a length in m). ``default`` None means required."""
+
+    name: str
+    default: float | None = None
+    positive: bool = True
+    description: str = ""
+
+
+@dataclass(frozen=True)
 class ClassificationFunction:
     """A user-registrable classification function.
 
     ``compute(inputs, params) -> (T, nx, ny, nz)`` array, non-negative; ``radius(params)``
     the distance (m) beyond the hazard where it is zero (bounds the voxels worth watching).
+    ``params`` declares the parameters it accepts (:class:`Param`); any other key is refused
+    by :func:`check_params` before anything is computed.
     """
 
     name: str
     compute: Callable
     radius: Callable
     description: str = ""
+    params: tuple = ()
+
+
+def check_params(registry: dict, name: str, params: dict, where: str) -> dict:
+    """The parameters of ``name`` with defaults filled in, after checking them against the
+    function's declaration; :class:`CellError` naming ``where`` otherwise."""
+    if name not in registry:
+        raise CellError(f"{where}.name = {name!r}: no such classification function; known: {sorted(registry)}")
+    declared = {p.name: p for p in registry[name].params}
+    unknown = sorted(set(params) - set(declared))
+    if unknown:
+        raise CellError(f"{where}.params: unknown parameter(s) {unknown} for {name!r}; allowed: {sorted(declared)}")
+    out = {}
+    for key, spec in declared.items():
+        if key not in params:
+            if spec.default is None:
+                raise CellError(f"{where}.params.{key}: missing; {name!r} needs it ({spec.description or 'a number'})")
+            out[key] = float(spec.default)
+            continue
+        value = params[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise CellError(f"{where}.params.{key} = {value!r}: must be a finite number")
+        if spec.positive and value <= 0:
+            raise CellError(f"{where}.params.{key} = {value!r}: must be > 0")
+        out[key] = float(value)
+    return out
 
 
 def kernel_grid(radius: float, voxel_size: float):
@@ -190,11 +229,14 @@ def builtin_registry() -> dict:
     Pass a copy extended with :func:`register` to :func:`compute_importance` to add your own.
     """
     return {
-        "position": ClassificationFunction("position", _position_fn, lambda p: p["l_d"], "eq. 1, distance to the hazard"),
-        "velocity": ClassificationFunction("velocity", _velocity_fn, lambda p: p["l_v"], "eq. 2, motion direction"),
+        "position": ClassificationFunction("position", _position_fn, lambda p: p["l_d"], "eq. 1, distance to the hazard",
+                                           (Param("l_d", None, True, "threshold distance, m"),)),
+        "velocity": ClassificationFunction("velocity", _velocity_fn, lambda p: p["l_v"], "eq. 2, motion direction",
+                                           (Param("l_v", None, True, "threshold distance, m"),)),
         "impact_energy": ClassificationFunction(
             "impact_energy", _speed_proximity_fn, lambda p: float(p.get("l_max", 0.3)),
-            "Σ‖v‖² (L − d)/L: fast parts weigh more (params: l_max, m)"),
+            "Σ‖v‖² (L − d)/L: fast parts weigh more (params: l_max, m)",
+            (Param("l_max", 0.3, True, "range, m"),)),
     }
 
 

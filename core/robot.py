@@ -94,43 +94,130 @@ def resolve_uri(uri: str, base_dir: Path) -> Path:
     return path if path.is_absolute() else base_dir / path
 
 
-def load_urdf(path: Path):
-    """Parse a URDF with yourdfpy (no meshes yet); a clear :class:`CellError` if it fails."""
-    import yourdfpy
+def _one_line(exc) -> str:
+    """An exception's text on one line (messages from XML and mesh libraries may span several)."""
+    return " ".join(str(exc).split())
 
-    if not path.is_file():
-        raise CellError(f"robot.urdf: {path} does not exist; check the path (relative to the cell file) or install the package that ships it")
+
+#: Bytes of a URDF we are willing to parse (real ones are kilobytes to a few megabytes).
+MAX_URDF_BYTES = 64 * 1024 * 1024
+
+
+def secure_xml_parser():
+    """An lxml parser with every safety setting explicit, so parsing is safe whatever lxml
+    (or libxml2) version the host brings: no entity expansion, no DTD loading or validation, no
+    network, no "huge tree" (libxml2's size and amplification limits stay on), no recovery."""
     from lxml import etree
 
+    return etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False, load_dtd=False,
+                           dtd_validation=False, recover=False, remove_blank_text=True, remove_comments=True,
+                           remove_pis=True)
+
+
+def parse_urdf_xml(path: Path, where: str = "robot.urdf"):
+    """The root element of a URDF parsed with :func:`secure_xml_parser`; CellError when the
+    file is unreadable, not XML, declares entities (<!ENTITY>: never expanded, refused) or is
+    not a <robot>."""
+    from lxml import etree
+
+    if path.is_dir():
+        raise CellError(f"{where}: {path} is a folder, not a URDF file; point it at the .urdf file")
+    if not path.is_file():
+        raise CellError(f"{where}: {path} does not exist; check the path (relative to the cell file) or install the package that ships it")
     try:
-        # yourdfpy silently "recovers" from broken XML; a strict parse first gives the real error.
-        root = etree.parse(str(path)).getroot()
+        size = path.stat().st_size
+        if size > MAX_URDF_BYTES:
+            raise CellError(f"{where}: {path} is {size / 1e6:.0f} MB, above the {MAX_URDF_BYTES // 2**20} MiB a URDF may have; "
+                            f"give the robot's URDF, not a mesh or archive")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise CellError(f"{where}: {path} could not be read ({_one_line(exc)}); check its permissions") from None
+    # Refuse entity declarations outright (billion laughs, external entities such as
+    # file:///etc/passwd): URDFs never need them, and refusing does not depend on the parser.
+    if b"<!ENTITY" in data or "<!ENTITY".encode("utf-16-le") in data or "<!ENTITY".encode("utf-16-be") in data:
+        raise CellError(f"{where}: {path} declares XML entities (<!ENTITY ...>), which CamPlace never expands; "
+                        f"remove the DOCTYPE/ENTITY declarations (expand them with xacro first)")
+    try:
+        tree = etree.fromstring(data, parser=secure_xml_parser()).getroottree()
     except etree.XMLSyntaxError as exc:
-        raise CellError(f"robot.urdf: {path} is not a valid URDF (XML error: {exc}); fix or replace the file") from None
-    if root.tag != "robot":
-        raise CellError(f"robot.urdf: {path} is not a valid URDF (root element <{root.tag}>, expected <robot>)")
+        raise CellError(f"{where}: {path} is not a valid URDF (XML error: {_one_line(exc)}); fix or replace the file") from None
+    except ValueError as exc:   # e.g. an encoding declaration lxml cannot honour
+        raise CellError(f"{where}: {path} is not a valid URDF ({_one_line(exc)}); save it as UTF-8 XML") from None
+    dtd = tree.docinfo.internalDTD
+    if dtd is not None and any(True for _ in dtd.iterentities()):
+        raise CellError(f"{where}: {path} declares XML entities, which CamPlace never expands; remove the DOCTYPE")
+    root = tree.getroot()
+    if any(isinstance(node, etree._Entity) for node in root.iter()):
+        raise CellError(f"{where}: {path} uses XML entity references, which CamPlace never expands; write the values out")
+    if not isinstance(root.tag, str) or root.tag != "robot":
+        raise CellError(f"{where}: {path} is not a valid URDF (root element <{root.tag}>, expected <robot>)")
+    etree.cleanup_namespaces(root)
+    return root
+
+
+def load_urdf(path: Path, where: str = "robot.urdf"):
+    """Parse a URDF (no meshes yet); a clear :class:`CellError` if it fails.
+
+    The XML is parsed once, by :func:`parse_urdf_xml` (hardened parser), and that tree is
+    handed to yourdfpy (``URDF._parse_robot`` + ``URDF(robot=...)``, yourdfpy 0.0.60):
+    ``URDF.load`` would parse the file again with lxml's defaults, and silently "recover"
+    from broken XML.
+    """
+    import yourdfpy
+
+    path = Path(path)
+    root = parse_urdf_xml(path, where)
     try:
-        robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True,
-                                   build_collision_scene_graph=False)
-    except Exception as exc:  # lxml / yourdfpy raise many types for a malformed file
-        raise CellError(f"robot.urdf: {path} is not a valid URDF ({type(exc).__name__}: {exc}); fix or replace the file") from None
+        model = yourdfpy.URDF._parse_robot(xml_element=root)
+        robot = yourdfpy.URDF(robot=model, load_meshes=False, build_scene_graph=True, build_collision_scene_graph=False,
+                              mesh_dir=str(path.parent))
+    except Exception as exc:  # yourdfpy raises many types for a malformed file
+        raise CellError(f"{where}: {path} is not a valid URDF ({type(exc).__name__}: {_one_line(exc)}); fix or replace the file") from None
     if robot.num_actuated_joints == 0:
-        raise CellError(f"robot.urdf: {path} has no movable joints; a hazard robot needs at least one")
+        raise CellError(f"{where}: {path} has no movable joints; a hazard robot needs at least one")
+    for name in robot.actuated_joint_names:
+        limit = robot.joint_map[name].limit
+        if limit is not None and limit.lower is not None and limit.upper is not None:
+            if not (np.isfinite(limit.lower) and np.isfinite(limit.upper)) or limit.lower > limit.upper:
+                raise CellError(f"{where}: {path} joint {name!r} has limits [{limit.lower}, {limit.upper}]; "
+                                f"they must be finite with lower <= upper")
     return robot
+
+
+def check_mesh(vertices, faces, where: str, path=None):
+    """Refuse a mesh without triangles, with NaN/inf vertices or with faces indexing no vertex."""
+    src = f"mesh {path}" if path is not None else "mesh"
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise CellError(f"{where}: {src} has no triangles (empty, unreadable or not a mesh file); re-export it as STL/OBJ")
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
+        raise CellError(f"{where}: {src} has NaN or infinite vertex coordinates; fix or re-export it")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise CellError(f"{where}: {src} has faces that index missing vertices; re-export it as STL/OBJ")
 
 
 def read_mesh(uri: str, base_dir: Path, where: str):
     """A mesh file (STL, OBJ, DAE, …; path relative to ``base_dir`` or ``package://``) as a
-    trimesh.Trimesh; CellError naming ``where`` when it is missing or unreadable."""
+    trimesh.Trimesh with at least one triangle and finite vertices; CellError naming ``where``
+    when it is missing, unreadable, empty or has NaN/inf vertices."""
     import trimesh
 
+    if not isinstance(uri, str) or not uri.strip():
+        raise CellError(f"{where}: no mesh file given; set it to the path of an STL/OBJ file")
     path = resolve_uri(uri, base_dir)
+    if path.is_dir():
+        raise CellError(f"{where}: mesh {uri!r} is a folder ({path}); give the mesh file itself")
     if not path.is_file():
         raise CellError(f"{where}: mesh {uri!r} not found (looked for {path}); install the package that ships it or fix the path")
     try:
-        return trimesh.load(str(path), force="mesh", process=False)
+        mesh = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:
-        raise CellError(f"{where}: mesh {path} could not be read ({exc}); re-export it as STL/OBJ") from None
+        raise CellError(f"{where}: mesh {path} could not be read ({type(exc).__name__}: {_one_line(exc)}); re-export it as STL/OBJ") from None
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise CellError(f"{where}: mesh {path} holds no triangle mesh ({type(mesh).__name__}); re-export it as STL/OBJ")
+    check_mesh(mesh.vertices, mesh.faces, where, path)
+    return mesh
 
 
 def _geometry_mesh(geometry, base_dir: Path, where: str):
@@ -139,7 +226,10 @@ def _geometry_mesh(geometry, base_dir: Path, where: str):
     if geometry.mesh is not None:
         mesh = read_mesh(geometry.mesh.filename, base_dir, where)
         if geometry.mesh.scale is not None:
-            mesh.apply_scale(np.asarray(geometry.mesh.scale, float))
+            scale = np.asarray(geometry.mesh.scale, float)
+            if not np.all(np.isfinite(scale)) or np.any(scale == 0):
+                raise CellError(f"{where}: mesh scale {scale.tolist()} must be finite and non-zero")
+            mesh.apply_scale(scale)
         return mesh
     if geometry.box is not None:
         return trimesh.creation.box(extents=geometry.box.size)
@@ -163,6 +253,7 @@ def link_meshes(robot, urdf_path: Path, geometry: str = "collision") -> dict:
             mesh = _geometry_mesh(element.geometry, base_dir, f"robot.urdf link {name!r} {geometry}[{e}]")
             origin = element.origin if element.origin is not None else np.eye(4)
             mesh.apply_transform(origin)
+            check_mesh(mesh.vertices, mesh.faces, f"robot.urdf link {name!r} {geometry}[{e}]")
             parts.append(mesh)
         if parts:
             merged = trimesh.util.concatenate(parts)
@@ -189,6 +280,7 @@ def tool_mesh(tool: ToolSpec, base_dir: Path):
     else:
         raise CellError(f"{where}: shape = {tool.shape!r}; use 'box', 'cylinder' or 'mesh'")
     mesh.apply_transform(pose_matrix(tool.position, tool.rpy))
+    check_mesh(mesh.vertices, mesh.faces, where)
     return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
 
 
@@ -223,7 +315,9 @@ def cycle_times(spec: RobotSpec) -> np.ndarray:
         raise CellError(f"robot.step = {spec.step}: the sampling step must be > 0 s")
     if spec.period <= 0:
         raise CellError(f"robot.period = {spec.period}: the cycle must last > 0 s")
-    n = max(1, int(round(spec.period / spec.step)))
+    from .budget import cycle_steps
+
+    n = cycle_steps(spec.period, spec.step)
     t0 = float(spec.waypoint_times[0]) if len(spec.waypoint_times) else 0.0
     return t0 + np.arange(n) * (spec.period / n)
 
@@ -264,8 +358,12 @@ def link_transforms(robot, names: list, configs: np.ndarray, links) -> dict:
     return out
 
 
-def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path) -> tuple:
-    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``."""
+def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_limit_gb: float | None = None) -> tuple:
+    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``.
+
+    With ``memory_limit_gb``, the sampled vertices are budgeted (:func:`core.budget.check_hazards`)
+    after the meshes are read and before forward kinematics allocates anything per step.
+    """
     urdf_path = resolve_uri(spec.urdf, cell_dir)
     robot = load_urdf(urdf_path)
     names = check_waypoints(robot, spec)
@@ -278,6 +376,11 @@ def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path) -> tuple:
         if tool.link not in robot.link_map:
             raise CellError(f"robot.tools {tool.name!r}: link {tool.link!r} is not in the URDF; links: {sorted(robot.link_map)}")
         tools.append((tool, tool_mesh(tool, base_dir)))
+    if memory_limit_gb is not None:
+        from .budget import check_hazards
+
+        vertices = sum(len(v) for v, _ in meshes.values()) + sum(len(v) for _, (v, _) in tools)
+        check_hazards(vertices, len(meshes) + len(tools), len(times), memory_limit_gb)
     configs = interpolate(spec, times)
     needed = sorted(set(meshes) | {tool.link for tool, _ in tools})
     fk = link_transforms(robot, names, configs, needed)
