@@ -18,7 +18,7 @@ from .cache import DiskCache
 from .cellfile import load_cell
 from .errors import Cancelled, CellError
 from .export import read_camera_file, write_outputs
-from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, plan_cell, plan_files
+from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
 from .planner import builtin_optimizers
 from .progress import TerminalBar
 from .workcell import VISIBILITY_METHODS
@@ -57,7 +57,10 @@ def _parser() -> argparse.ArgumentParser:
 def _cell(args, **extra):
     overrides = {"visibility": args.visibility, "threads": args.threads}
     overrides.update(extra)
-    return load_cell(args.cell, overrides)
+    cell = load_cell(args.cell, overrides)
+    for notice in notices():
+        print(f"camplace: warning: {notice}", file=sys.stderr)
+    return cell
 
 
 def _cache(args):

@@ -30,8 +30,14 @@ from .export import importance_arrays, plan_document
 from .importance import ImportanceMap, support_radius
 from .planner import (Optimizer, Plan, Prepared, candidate_positions, evaluate, importance_for, optimizer_named, plan,
                       prepare)
+from .rays import fallback_warning
 from .visibility import VisibilityMethod, visibility_method
 from .workcell import Workcell
+
+
+def notices() -> list:
+    """One-line warnings a front end shows once per run (e.g. the slow ray fallback)."""
+    return [w for w in (fallback_warning(),) if w]
 
 
 def default_cache_dir() -> Path:

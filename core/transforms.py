@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+from trimesh.transformations import euler_matrix
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF convention: R = Rz(yaw) · Ry(pitch) · Rx(roll), angles in radians."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    """URDF convention: R = Rz(yaw) · Ry(pitch) · Rx(roll), angles in radians (3×3).
+
+    That is trimesh's static-axes ``sxyz`` Euler convention.
+    """
+    return euler_matrix(roll, pitch, yaw, "sxyz")[:3, :3]
 
 
 def pose_matrix(position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
