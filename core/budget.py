@@ -160,16 +160,19 @@ def check_candidates(mount_volumes, limit_gb: float) -> int:
     Call it before :func:`core.planner.candidate_positions`.
     """
     total = 0
-    for v in mount_volumes:
-        if not (isinstance(v.spacing, (int, float)) and math.isfinite(v.spacing) and v.spacing > 0):
-            raise CellError(f"mount volume {v.name!r}: spacing = {v.spacing} must be > 0 m (e.g. 0.05)")
+    for i, v in enumerate(mount_volumes):
+        where = f"mount_volumes[{i}] ({v.name!r})"
+        if not (isinstance(v.spacing, (int, float)) and not isinstance(v.spacing, bool) and math.isfinite(v.spacing)
+                and v.spacing > 0):
+            raise CellError(f"{where}.spacing = {v.spacing!r}: must be a length > 0 m (e.g. 0.05)")
         n = volume_candidates(v.min, v.max, v.spacing)
         total += n
         need = total * CANDIDATE_BYTES
         if total > MAX_CANDIDATES or need > _gb(limit_gb):
-            raise CellError(f"mount volume {v.name!r}: spacing = {v.spacing:g} m gives {_count(n)} candidates "
-                            f"({_count(total)} in all, about {_count(need / 1e9 if isinstance(need, float) else need // 10**9)} GB), above the memory limit of "
-                            f"{limit_gb:g} GB or the cap of {MAX_CANDIDATES:,}; use a coarser spacing or a smaller box")
+            gb = need / 1e9 if isinstance(need, float) else need // 10 ** 9
+            raise CellError(f"{where}.spacing = {v.spacing:g} m gives {_count(n)} candidate positions "
+                            f"({_count(total)} in all, about {_count(gb)} GB), above the memory limit of {limit_gb:g} GB "
+                            f"or the cap of {MAX_CANDIDATES:,}; use a coarser spacing or a smaller box")
     return int(total)
 
 

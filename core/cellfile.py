@@ -46,11 +46,15 @@ class _Table:
                             f"got {type(data).__name__}")
         self.data, self.where, self.used = data, where, set()
 
+    def _k(self, key) -> str:
+        """The dotted name of ``key`` for messages: ``robot.step``, or ``name`` at the top level."""
+        return f"{self.where}.{key}" if self.where else key
+
     def _get(self, key, default, required):
         self.used.add(key)
         if key not in self.data:
             if required:
-                raise CellError(f"{self.where}.{key}: missing; add it to the cell file")
+                raise CellError(f"{self._k(key)}: missing; add it to the cell file")
             return default
         return self.data[key]
 
@@ -59,11 +63,11 @@ class _Table:
         if value is None:
             return None
         if not _real(value):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: must be a finite number")
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a finite number")
         if positive and value <= 0:
-            raise CellError(f"{self.where}.{key} = {value}: must be > 0")
+            raise CellError(f"{self._k(key)} = {value}: must be > 0")
         if minimum is not None and value < minimum:
-            raise CellError(f"{self.where}.{key} = {value}: must be >= {minimum}")
+            raise CellError(f"{self._k(key)} = {value}: must be >= {minimum}")
         return float(value)
 
     def integer(self, key, default=None, required=False, minimum=None):
@@ -71,9 +75,9 @@ class _Table:
         if value is None:
             return None
         if isinstance(value, bool) or not isinstance(value, int):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: must be a whole number")
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a whole number")
         if minimum is not None and value < minimum:
-            raise CellError(f"{self.where}.{key} = {value}: must be >= {minimum}")
+            raise CellError(f"{self._k(key)} = {value}: must be >= {minimum}")
         return int(value)
 
     def string(self, key, default=None, required=False, choices=None, nonempty=False):
@@ -81,11 +85,11 @@ class _Table:
         if value is None:
             return None
         if not isinstance(value, str):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: must be a string")
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a string")
         if choices and value not in choices:
-            raise CellError(f"{self.where}.{key} = {_short(value)}: use one of {list(choices)}")
+            raise CellError(f"{self._k(key)} = {_short(value)}: use one of {list(choices)}")
         if nonempty and not value.strip():
-            raise CellError(f"{self.where}.{key} = {value!r}: must not be empty")
+            raise CellError(f"{self._k(key)} = {value!r}: must not be empty")
         return value
 
     def vector(self, key, default=None, required=False, length=3, bound=MAX_COORDINATE):
@@ -95,25 +99,25 @@ class _Table:
             return default
         value = self._get(key, default, required)
         if not isinstance(value, list) or len(value) != length or not all(_real(v) for v in value):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: must be a list of {length} finite numbers")
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a list of {length} finite numbers")
         if bound is not None and any(abs(v) > bound for v in value):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: values beyond ±{bound:g} are not plausible for a work cell; "
+            raise CellError(f"{self._k(key)} = {_short(value)}: values beyond ±{bound:g} are not plausible for a work cell; "
                             f"check the units (metres, degrees)")
         return tuple(float(v) for v in value)
 
     def strings(self, key, default=()):
         value = self._get(key, default, False)
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
-            raise CellError(f"{self.where}.{key} = {_short(value)}: must be a list of non-empty strings")
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a list of non-empty strings")
         return tuple(value)
 
     def table(self, key, required=False):
         value = self._get(key, None, required)
-        return None if value is None else _Table(value, f"{self.where}.{key}" if self.where else key)
+        return None if value is None else _Table(value, f"{self._k(key)}" if self.where else key)
 
     def tables(self, key):
         value = self._get(key, [], False)
-        prefix = f"{self.where}.{key}" if self.where else key
+        prefix = f"{self._k(key)}" if self.where else key
         if not isinstance(value, list):
             raise CellError(f"{prefix} = {_short(value)}: must be an array of tables ([[{prefix}]])")
         return [_Table(v, f"{prefix}[{i}]") for i, v in enumerate(value)]

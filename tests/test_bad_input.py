@@ -1,0 +1,336 @@
+"""Every bad input the cell loader must refuse: exit 2, one stderr line naming the key or file,
+nothing written. Each case edits a copy of tests/data/arm2_cell.toml (and, where needed, of
+arm2.urdf or a mesh file next to it) and runs the CLI in-process.
+
+Cases marked HUGE ask for absurd sizes (a 1e-300 m voxel, 1e-5 m candidate spacing, a 1e9 s
+cycle): they must be refused from arithmetic, before anything is allocated. They run under a
+soft address-space limit (RLIMIT_AS) and a time budget, so a regression fails here instead
+of taking the machine's memory; the same cases also run in a subprocess under `ulimit -v`.
+"""
+
+import random
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from camplace.cli import main
+from camplace.errors import CellError
+from camplace.robot import parse_urdf_xml, secure_xml_parser
+
+DATA = Path(__file__).parent / "data"
+CELL = DATA / "arm2_cell.toml"
+URDF = DATA / "arm2.urdf"
+ARM_BOX = '<geometry><box size="0.4 0.06 0.06"/></geometry>'
+
+BILLION_LAUGHS = ('<?xml version="1.0"?>\n<!DOCTYPE robot [\n<!ENTITY lol "lol">\n'
+                  + "".join(f'<!ENTITY lol{i} "{"&lol%s;" % (i - 1 if i > 2 else "") * 10}">\n' for i in range(2, 10))
+                  + ']>\n<robot name="&lol9;"><link name="a">&lol9;</link></robot>\n')
+EXTERNAL_ENTITY = ('<?xml version="1.0"?>\n<!DOCTYPE robot [ <!ENTITY x SYSTEM "file:///etc/passwd"> ]>\n'
+                   '<robot name="r"><link name="l">&x;</link></robot>\n')
+GARBAGE = random.Random(8).randbytes(600)
+EMPTY_STL = b"solid empty\nendsolid empty\n"
+NAN_OBJ = b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+INF_OBJ = b"v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+STATIC_MESH = '\n[[static]]\nname = "part"\nshape = "mesh"\nfile = "part.{ext}"\n'
+TOOL_MESH = '\n[[robot.tools]]\nname = "clamp"\nlink = "arm"\nshape = "mesh"\nfile = "clamp.{ext}"\n'
+FUNCTION = '\n[[importance.functions]]\nname = "impact_energy"\n{body}\n'
+ZONE = '\n[[worker_zones]]\nname = "bench"\n{body}\nl_max = 0.5\n'
+
+
+def sub(old, new):
+    return ("sub", old, new)
+
+
+def append(text):
+    return ("append", text)
+
+
+def urdf(old, new):
+    """Use a modified copy of arm2.urdf."""
+    return ("urdf", old, new)
+
+
+# id: (edits, extra files {name: bytes}, substring the one error line must contain (the key or
+#      file it names, plus the problem), HUGE?, extra CLI args)
+CASES = {
+    # --- the file itself
+    "missing_file": (None, {}, "no such cell file", False, ()),
+    "cell_is_a_folder": ("folder", {}, "is a folder", False, ()),
+    "not_utf8": ([sub('name = "arm2_cell"', 'name = "arm2_\udcff"')], {}, "not UTF-8", False, ()),
+    "malformed_toml": ([sub("[grid]", "[grid")], {}, "malformed TOML", False, ()),
+    "unknown_key": ([sub("voxel_size = 0.1", "voxel_size = 0.1\nvoxelsize = 0.1")], {}, "unknown key(s) ['voxelsize']", False, ()),
+    "name_not_a_string": ([sub('name = "arm2_cell"', "name = 5")], {}, "name = 5: must be a string", False, ()),
+    "grid_is_a_string": ([sub('name = "arm2_cell"', 'name = "arm2_cell"\ngrid = "big"'),
+                          sub("[grid]\nmin = [-0.8, -0.8, 0.0]\nmax = [0.8, 0.8, 1.0]\nvoxel_size = 0.1", "")],
+                         {}, "grid = 'big': expected a table", False, ()),
+    "robot_missing": ([sub("[robot]", "[robot_]")], {}, "robot.urdf: missing", False, ()),
+    # --- grid
+    "zero_voxel": ([sub("voxel_size = 0.1", "voxel_size = 0.0")], {}, "grid.voxel_size = 0.0: must be > 0", False, ()),
+    "nan_voxel": ([sub("voxel_size = 0.1", "voxel_size = nan")], {}, "grid.voxel_size = nan: must be a finite number", False, ()),
+    "tiny_voxel_1e-300": ([sub("voxel_size = 0.1", "voxel_size = 1e-300")], {}, "grid.voxel_size = 1e-300", True, ()),
+    "grid_too_large": ([sub("voxel_size = 0.1", "voxel_size = 0.002")], {}, "above the memory limit", True, ()),
+    "grid_max_below_min": ([sub("max = [0.8, 0.8, 1.0]", "max = [0.8, -0.8, 1.0]")], {}, "grid: max", False, ()),
+    "grid_min_wrong_length": ([sub("min = [-0.8, -0.8, 0.0]", "min = [-0.8, -0.8]")], {}, "grid.min", False, ()),
+    "grid_min_strings": ([sub("min = [-0.8, -0.8, 0.0]", 'min = ["a", "b", "c"]')], {}, "grid.min", False, ()),
+    "grid_huge_coordinate": ([sub("max = [0.8, 0.8, 1.0]", "max = [1e300, 0.8, 1.0]")], {}, "grid.max", False, ()),
+    # --- mount volumes
+    "negative_spacing": ([sub("spacing = 0.2\n\n[[mount_volumes]]", "spacing = -0.2\n\n[[mount_volumes]]")], {},
+                         "mount_volumes[0].spacing = -0.2: must be > 0", False, ()),
+    "tiny_spacing_1e-5": ([sub("spacing = 0.2\n\n[[mount_volumes]]", "spacing = 1e-5\n\n[[mount_volumes]]")], {},
+                          "mount_volumes[0] ('front').spacing = 1e-05", True, ()),
+    "empty_mount": ([sub("min = [-0.4, -1.0, 1.2]\nmax = [0.4, -0.9, 1.4]", "min = [0.4, -1.0, 1.2]\nmax = [-0.4, -0.9, 1.4]")],
+                    {}, "mount_volumes[0] ('front'): max", False, ()),
+    "mount_out_of_reach": ([sub("min = [0.9, -0.3, 0.8]\nmax = [1.0, 0.3, 1.2]", "min = [90, -0.3, 0.8]\nmax = [91, 0.3, 1.2]")],
+                           {}, "far limit", False, ()),
+    # --- robot and URDF
+    "missing_urdf": ([sub('urdf = "arm2.urdf"', 'urdf = "nope.urdf"')], {}, "robot.urdf: ", False, ()),
+    "urdf_is_a_folder": ([sub('urdf = "arm2.urdf"', 'urdf = "."')], {}, "is a folder, not a URDF file", False, ()),
+    "malformed_urdf": ([sub('urdf = "arm2.urdf"', 'urdf = "bad.urdf"')], {"bad.urdf": b"<robot name='x'><link name='a'>"},
+                       "robot.urdf: ", False, ()),
+    "urdf_billion_laughs": ([sub('urdf = "arm2.urdf"', 'urdf = "bad.urdf"')], {"bad.urdf": BILLION_LAUGHS.encode()},
+                            "declares XML entities", False, ()),
+    "urdf_external_entity": ([sub('urdf = "arm2.urdf"', 'urdf = "bad.urdf"')], {"bad.urdf": EXTERNAL_ENTITY.encode()},
+                             "declares XML entities", False, ()),
+    "urdf_link_mesh_missing": ([urdf(ARM_BOX, '<geometry><mesh filename="meshes/arm.stl"/></geometry>')], {},
+                               "robot.urdf link 'arm' collision[0]: mesh 'meshes/arm.stl' not found", False, ()),
+    "urdf_link_mesh_garbage": ([urdf(ARM_BOX, '<geometry><mesh filename="arm.stl"/></geometry>')], {"arm.stl": GARBAGE},
+                               "robot.urdf link 'arm' collision[0]", False, ()),
+    "urdf_link_mesh_no_faces": ([urdf(ARM_BOX, '<geometry><mesh filename="arm.stl"/></geometry>')], {"arm.stl": EMPTY_STL},
+                                "robot.urdf link 'arm' collision[0]: mesh", False, ()),
+    "urdf_link_mesh_nan": ([urdf(ARM_BOX, '<geometry><mesh filename="arm.obj"/></geometry>')], {"arm.obj": NAN_OBJ},
+                           "robot.urdf link 'arm' collision[0]: mesh", False, ()),
+    "wrong_joint_count": ([sub("joints_deg = [-60.0, 0.0]", "joints_deg = [-60.0, 0.0, 5.0]")], {},
+                          "robot.waypoints[0] (left): 3 joint values, the robot has 2", False, ()),
+    "joint_limit": ([sub("joints_deg = [60.0, 20.0]", "joints_deg = [60.0, 120.0]")], {},
+                    "robot.waypoints[1] (right): lift", False, ()),
+    "joint_nan": ([sub("joints_deg = [60.0, 20.0]", "joints_deg = [nan, 20.0]")], {}, "robot.waypoints[1].joints_deg", False, ()),
+    "joint_inf_continuous": ([sub("joints_deg = [60.0, 20.0]", "joints_deg = [inf, 20.0]"),
+                              urdf('<joint name="pan" type="revolute">', '<joint name="pan" type="continuous">')], {},
+                             "robot.waypoints[1].joints_deg", False, ()),
+    "joint_not_a_number": ([sub("joints_deg = [60.0, 20.0]", 'joints_deg = [60.0, "20"]')], {},
+                           "robot.waypoints[1].joints_deg", False, ()),
+    "joints_deg_missing": ([sub("joints_deg = [60.0, 20.0]", "")], {}, "robot.waypoints[1].joints_deg: missing", False, ()),
+    "duplicate_joint_names": ([sub("step = 0.5", 'step = 0.5\njoints = ["pan", "pan"]')], {},
+                              "robot.joints: ['pan'] listed more than once", False, ()),
+    "unknown_joint_name": ([sub("step = 0.5", 'step = 0.5\njoints = ["pan", "tilt"]')], {}, "robot.joints: ['tilt']", False, ()),
+    "waypoint_time_inf": ([sub("time = 3.0", "time = inf")], {}, "robot.waypoints[1].time = inf", False, ()),
+    "waypoint_time_nan": ([sub("time = 3.0", "time = nan")], {}, "robot.waypoints[1].time = nan", False, ()),
+    "waypoint_times_not_increasing": ([sub("time = 3.0", "time = 0.0")], {}, "robot.waypoints: times", False, ()),
+    "waypoints_a_string": ([sub("[[robot.waypoints]]\nlabel = \"left\"\ntime = 0.0\njoints_deg = [-60.0, 0.0]\n\n"
+                                "[[robot.waypoints]]\nlabel = \"right\"\ntime = 3.0\njoints_deg = [60.0, 20.0]\n", ""),
+                            sub("step = 0.5", 'step = 0.5\nwaypoints = "left, right"')], {},
+                           "robot.waypoints = 'left, right': must be an array of tables", False, ()),
+    "period_1e9": ([sub("period = 6.0", "period = 1e9")], {}, "robot.period = 1e+09", True, ()),
+    "period_shorter_than_span": ([sub("period = 6.0", "period = 2.0")], {}, "robot.period = 2 s is shorter", False, ()),
+    "negative_step": ([sub("step = 0.5", "step = -0.5")], {}, "robot.step = -0.5: must be > 0", False, ()),
+    "base_position_huge": ([sub("base_position = [0.0, 0.0, 0.2]", "base_position = [1e300, 0.0, 0.2]")], {},
+                           "robot.base_position", False, ()),
+    "base_position_wrong_length": ([sub("base_position = [0.0, 0.0, 0.2]", "base_position = [0.0, 0.2]")], {},
+                                   "robot.base_position", False, ()),
+    "tool_box_without_size": ([sub("size = [0.06, 0.06, 0.1]\n", "")], {}, "robot.tools[0].size", False, ()),
+    "tool_mesh_garbage": ([append(TOOL_MESH.format(ext="obj"))], {"clamp.obj": GARBAGE}, "robot.tools 'clamp'", False, ()),
+    "tool_mesh_inf": ([append(TOOL_MESH.format(ext="obj"))], {"clamp.obj": INF_OBJ}, "robot.tools 'clamp'", False, ()),
+    "geometry_choice": ([sub("step = 0.5", 'step = 0.5\ngeometry = "visuals"')], {}, "robot.geometry = 'visuals'", False, ()),
+    # --- static obstacles
+    "static_box_max_below_min": ([sub("min = [-0.6, -0.6, 0.0]\nmax = [0.6, 0.6, 0.2]", "min = [-0.6, -0.6, 0.2]\nmax = [0.6, 0.6, 0.0]")],
+                                 {}, "static[0] ('table'): max", False, ()),
+    "static_mesh_missing": ([append(STATIC_MESH.format(ext="stl"))], {}, "static[1].file: mesh 'part.stl' not found", False, ()),
+    "static_mesh_no_faces": ([append(STATIC_MESH.format(ext="stl"))], {"part.stl": EMPTY_STL},
+                             "static[1].file: mesh", False, ()),
+    "static_mesh_garbage_stl": ([append(STATIC_MESH.format(ext="stl"))], {"part.stl": GARBAGE}, "static[1].file: mesh", False, ()),
+    "static_mesh_garbage_obj": ([append(STATIC_MESH.format(ext="obj"))], {"part.obj": GARBAGE}, "static[1].file: mesh", False, ()),
+    "static_mesh_nan": ([append(STATIC_MESH.format(ext="obj"))], {"part.obj": NAN_OBJ}, "static[1].file: mesh", False, ()),
+    "static_mesh_is_a_folder": ([append(STATIC_MESH.format(ext="stl").replace("part.stl", "."))], {},
+                                "static[1].file: mesh '.' is a folder", False, ()),
+    # --- access planes and worker zones
+    "plane_zero_normal": ([sub("normal = [0.0, 1.0, 0.0]", "normal = [0.0, 0.0, 0.0]")], {},
+                          "access_planes[0].normal = [0.0, 0.0, 0.0]: is zero", False, ()),
+    "plane_negative_l_max": ([sub("l_max = 1.0", "l_max = -1.0")], {}, "access_planes[0].l_max = -1.0: must be > 0", False, ()),
+    "zero_importance": ([sub("point = [0.0, -0.6, 0.0]", "point = [0.0, -60.0, 0.0]")], {}, "total importance is zero", False, ()),
+    "zone_min_above_max": ([append(ZONE.format(body="min = [0.5, 0.0, 0.0]\nmax = [0.2, 0.3, 1.0]"))], {},
+                           "worker_zones[0] ('bench'): max", False, ()),
+    "zone_without_box": ([append(ZONE.format(body=""))], {}, "worker_zones[0]: give either point", False, ()),
+    # --- importance
+    "function_negative_weight": ([append(FUNCTION.format(body="weight = -1.0"))], {},
+                                 "importance.functions[0].weight = -1.0: must be >= 0", False, ()),
+    "function_unknown_param": ([append(FUNCTION.format(body="params = { l_maxx = 0.3 }"))], {},
+                               "importance.functions[0].params: unknown parameter(s) ['l_maxx']", False, ()),
+    "function_negative_l_max": ([append(FUNCTION.format(body="params = { l_max = -0.3 }"))], {},
+                                "importance.functions[0].params.l_max = -0.3: must be > 0", False, ()),
+    "function_text_l_max": ([append(FUNCTION.format(body='params = { l_max = "far" }'))], {},
+                            "importance.functions[0].params.l_max = 'far': must be a finite number", False, ()),
+    "function_params_not_a_table": ([append(FUNCTION.format(body="params = 0.3"))], {},
+                                    "importance.functions[0].params = 0.3", False, ()),
+    "function_unknown_name": ([append(FUNCTION.format(body="").replace("impact_energy", "impact"))], {},
+                              "importance.functions[0].name = 'impact'", False, ()),
+    "function_missing_required_param": ([append(FUNCTION.format(body="").replace("impact_energy", "position"))], {},
+                                        "importance.functions[0].params.l_d: missing", False, ()),
+    "l_d_negative": ([sub("l_d = 0.2", "l_d = -0.2")], {}, "importance.l_d = -0.2: must be > 0", False, ()),
+    "l_d_huge": ([sub("l_d = 0.2", "l_d = 1e9")], {}, "importance", True, ()),
+    # --- camera
+    "camera_width_fraction": ([sub('model = "d435-depth"', 'model = "d435-depth"\nwidth = 640.7')], {},
+                              "camera.width = 640.7: must be a whole number", False, ()),
+    "camera_hfov_bool": ([sub('model = "d435-depth"', 'model = "d435-depth"\nhfov_deg = true')], {},
+                         "camera.hfov_deg = True: must be a finite number", False, ()),
+    "camera_hfov_180": ([sub('model = "d435-depth"', 'model = "d435-depth"\nhfov_deg = 180')], {},
+                        "camera.hfov_deg = 180: must be between 0 and 180", False, ()),
+    "camera_near_above_far": ([sub('model = "d435-depth"', 'model = "d435-depth"\nnear = 5.0\nfar = 1.0')], {},
+                              "camera.near = 5.0, camera.far = 1.0", False, ()),
+    "camera_zero_height": ([sub('model = "d435-depth"', 'model = "d435-depth"\nheight = 0')], {},
+                           "camera.height = 0: must be >= 1", False, ()),
+    "camera_unknown_model": ([sub('model = "d435-depth"', 'model = "kinect"')], {}, "camera.model = 'kinect'", False, ()),
+    "camera_custom_incomplete": ([sub('model = "d435-depth"', 'model = "custom"\nhfov_deg = 60.0')], {},
+                                 "camera.model = 'custom' needs", False, ()),
+    # --- planner
+    "threads_negative": ([sub("max_cameras = 3", "max_cameras = 3\nthreads = -1")], {}, "planner.threads = -1", False, ()),
+    "threads_negative_cli": ([], {}, "planner.threads = -1", False, ("--threads", "-1")),
+    "target_coverage_above_1": ([sub("target_coverage = 0.999", "target_coverage = 1.5")], {},
+                                "planner.target_coverage = 1.5", False, ()),
+    "target_coverage_zero_cli": ([], {}, "planner.target_coverage = 0.0", False, ("--target-coverage", "0")),
+    "max_cameras_zero": ([sub("max_cameras = 3", "max_cameras = 0")], {}, "planner.max_cameras = 0: must be >= 1", False, ()),
+    "memory_limit_text": ([sub("max_cameras = 3", 'max_cameras = 3\nmemory_limit_gb = "8"')], {},
+                          "planner.memory_limit_gb = '8': must be a finite number", False, ()),
+    "memory_limit_too_small": ([sub("max_cameras = 3", "max_cameras = 3\nmemory_limit_gb = 1e-6")], {},
+                               "above the memory limit", False, ()),
+    "visibility_unknown": ([sub("max_cameras = 3", 'max_cameras = 3\nvisibility = "raytrace"')], {},
+                           "planner.visibility = 'raytrace'", False, ()),
+}
+HUGE = sorted(k for k, v in CASES.items() if v[3])
+
+
+def _make_cell(case, tmp_path: Path) -> Path:
+    edits, files, _, _, _ = CASES[case]
+    if edits is None:
+        return tmp_path / "missing.toml"
+    if edits == "folder":
+        (tmp_path / "cell.toml").mkdir()
+        return tmp_path / "cell.toml"
+    text = CELL.read_text()
+    urdf_text = URDF.read_text()
+    for edit in edits:
+        if edit[0] == "sub":
+            assert edit[1] in text, edit[1]
+            text = text.replace(edit[1], edit[2], 1)
+        elif edit[0] == "append":
+            text += edit[1]
+        else:
+            assert edit[1] in urdf_text, edit[1]
+            urdf_text = urdf_text.replace(edit[1], edit[2], 1)
+    (tmp_path / "arm2.urdf").write_text(urdf_text)
+    for name, content in files.items():
+        (tmp_path / name).write_bytes(content)
+    path = tmp_path / "cell.toml"
+    path.write_bytes(text.encode("utf-8", "surrogateescape"))       # not_utf8 writes a lone 0xff byte
+    return path
+
+
+class _AddressSpaceLimit:
+    """A soft RLIMIT_AS of (current size + ``extra``) bytes: an allocation beyond it fails with
+    MemoryError (a test failure) instead of swapping or waking the OOM killer."""
+
+    def __init__(self, extra=2 * 2 ** 30):
+        self.extra = extra
+
+    def __enter__(self):
+        self.old = resource.getrlimit(resource.RLIMIT_AS)
+        size = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status") if line.startswith("VmSize:"))
+        limit = size + self.extra
+        if self.old[1] != resource.RLIM_INFINITY:
+            limit = min(limit, self.old[1])
+        resource.setrlimit(resource.RLIMIT_AS, (limit, self.old[1]))
+        return self
+
+    def __exit__(self, *exc):
+        resource.setrlimit(resource.RLIMIT_AS, self.old)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_input_is_refused_with_one_line(case, tmp_path, capsys):
+    cell = _make_cell(case, tmp_path)
+    out_dir = tmp_path / "out"
+    _, _, message, huge, extra = CASES[case]
+    args = ["plan", str(cell), "--out", str(out_dir), "--no-cache", "--quiet", *extra]
+    t0 = time.perf_counter()
+    if huge:
+        with _AddressSpaceLimit():
+            code = main(args)
+    else:
+        code = main(args)
+    seconds = time.perf_counter() - t0
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("camplace: error: "), err
+    assert message in lines[0], lines[0]
+    assert "Traceback" not in err
+    assert not out_dir.exists()
+    assert not list(tmp_path.glob(".out.partial-*"))
+    if huge:
+        assert seconds < 5.0, f"{case}: refusing took {seconds:.1f} s; the size must be refused before allocating"
+
+
+@pytest.mark.parametrize("case", HUGE)
+def test_huge_sizes_are_refused_under_ulimit(case, tmp_path):
+    """The same refusals in a fresh interpreter capped at 3 GB of address space and 120 s."""
+    cell = _make_cell(case, tmp_path)
+    out_dir = tmp_path / "out"
+    cmd = f'ulimit -v 3000000; exec "{sys.executable}" -m camplace plan "{cell}" --out "{out_dir}" --no-cache --quiet'
+    proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and CASES[case][2] in lines[0], proc.stderr
+    assert not out_dir.exists()
+
+
+def test_hardened_parser_never_expands_entities(tmp_path):
+    """Beside the up-front refusal of <!ENTITY>, the parser itself expands nothing external."""
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(EXTERNAL_ENTITY.encode(), parser=secure_xml_parser())
+    except etree.XMLSyntaxError:
+        root = None
+    if root is not None:
+        assert "root:" not in etree.tostring(root, encoding="unicode")      # /etc/passwd's first line
+    try:
+        root = etree.fromstring(BILLION_LAUGHS.encode(), parser=secure_xml_parser())
+    except etree.XMLSyntaxError:
+        root = None
+    if root is not None:
+        assert len(etree.tostring(root)) < 10_000
+    for name, text in (("laughs.urdf", BILLION_LAUGHS), ("external.urdf", EXTERNAL_ENTITY)):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(CellError, match="entities"):
+            parse_urdf_xml(tmp_path / name)
+
+
+def test_yourdfpy_gets_the_hardened_tree(monkeypatch):
+    """load_urdf parses once with the hardened parser and never calls URDF.load (default parser)."""
+    import yourdfpy
+
+    from camplace.robot import load_urdf
+
+    def forbidden(*a, **k):
+        raise AssertionError("yourdfpy.URDF.load re-parses with lxml defaults")
+
+    monkeypatch.setattr(yourdfpy.URDF, "load", staticmethod(forbidden))
+    robot = load_urdf(URDF)
+    assert robot.actuated_joint_names == ["pan", "lift"]
+
+
+def test_parse_cell_reads_no_mesh_and_runs_no_fk(tmp_path):
+    """parse_cell validates values only: a cell whose URDF is missing still parses."""
+    from camplace.cellfile import CellSpec, build_workcell, parse_cell
+
+    cell = tmp_path / "cell.toml"
+    cell.write_text(CELL.read_text().replace('urdf = "arm2.urdf"', 'urdf = "elsewhere.urdf"'))
+    spec = parse_cell(cell)
+    assert isinstance(spec, CellSpec) and spec.steps == 12 and spec.grid.shape == (16, 16, 10)
+    with pytest.raises(CellError, match="elsewhere.urdf"):
+        build_workcell(spec)
+    with pytest.raises(Exception):
+        spec.name = "x"                                     # frozen
