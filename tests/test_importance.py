@@ -107,6 +107,7 @@ def test_moving_voxel_velocity_from_motion():
     occ = compute_occupancy(cell)
     v = occ.velocity[1][occ.occupied[1]]
     np.testing.assert_allclose(v, [[0.1, 0.0, 0.0]], atol=1e-6)    # 0.1 m per 1 s step
+    assert not occ.velocity[~occ.occupied].any()                   # eq. 2 relies on it: v = 0 off the hazard
     assert occ.occupied[1, 3, 1, 1] and occ.occupied[1].sum() == 1
 
 
@@ -127,3 +128,136 @@ def test_solid_face_on_a_voxel_boundary_marks_only_its_own_side():
     assert static_occupancy(grid, [below]).sum() == 0
     layers = static_occupancy(grid, [block]).sum(axis=(0, 1))
     assert layers.tolist() == [100, 100, 100] + [0] * 7
+
+
+# --- Brute force: every voxel of random fields against eqs. 1, 2, 3 and 5 written as loops ----------------------
+#
+# The references below follow the paper's definitions literally (a sum over the obstacle voxels o_i
+# of each voxel p) with the project's documented decisions (docs/method.md):
+# - strict thresholds: obstacle voxels with ||p - o_i|| >= L contribute nothing;
+# - eq. 2's range is L^v; v is the velocity of the obstacle voxel o_i (a zero velocity contributes
+#   nothing: its direction is undefined);
+# - f^w sums over access planes and worker zones, each term clipped at 0; with neither it is 1;
+# - eq. 5 is zero in occupied voxels (hazard at that step, or static).
+# One convention the docs leave implicit: at p = o_i (distance 0, an occupied voxel) the angle of
+# eq. 2 is undefined and the implementation takes cos = 0, i.e. ||v||/2 * L^v. That only matters in
+# occupied voxels, which eq. 5 sets to 0 anyway.
+
+SHAPE = (9, 8, 7)
+SIZE = 0.05
+ORIGIN = (-0.2, 0.1, 0.3)
+
+
+def _random_fields(seed, steps=3, density=0.06):
+    """Random occupancy (T, 9, 8, 7) and velocities on the occupied voxels only (zero elsewhere, as
+    :class:`camplace.occupancy.Occupancy` has them); a few occupied voxels stand still."""
+    rng = np.random.default_rng(seed)
+    occ = rng.random((steps,) + SHAPE) < density
+    vel = np.where(occ[..., None], rng.uniform(-1.5, 1.5, occ.shape + (3,)), 0.0)
+    still = occ & (rng.random(occ.shape) < 0.2)
+    vel[still] = 0.0
+    vel = vel.astype(np.float32).astype(np.float64)   # Occupancy stores float32 velocities
+    assert occ.sum() > 20 and still.any()
+    return occ, vel
+
+
+def _centres():
+    grid = Grid.from_bounds(ORIGIN, np.add(ORIGIN, np.multiply(SHAPE, SIZE)), SIZE)
+    assert grid.shape == SHAPE
+    return grid, grid.centers()
+
+
+def _brute_eq1_eq2(occ, vel, centres, l_d, l_v):
+    kd = np.zeros(occ.shape)
+    kv = np.zeros(occ.shape)
+    for t in range(occ.shape[0]):
+        obstacles = [tuple(o) for o in np.argwhere(occ[t])]
+        for p in np.ndindex(SHAPE):
+            sum_d = sum_v = 0.0
+            for o in obstacles:
+                r = centres[p] - centres[o]
+                d = math.sqrt(float(r @ r))
+                if d < l_d:
+                    sum_d += l_d - d
+                v = vel[(t,) + o]
+                speed = math.sqrt(float(v @ v))
+                if d < l_v and speed > 0:
+                    cos = float(r @ v) / (d * speed) if d > 0 else 0.0
+                    sum_v += speed / 2 * (1 + cos) * (l_v - d)
+            kd[(t,) + p] = sum_d
+            kv[(t,) + p] = sum_v
+    return kd, kv
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_eq1_eq2_match_brute_force_on_random_fields(seed):
+    occ, vel = _random_fields(seed)
+    _, centres = _centres()
+    l_d, l_v = 0.2, 0.4                                    # the paper's values: L^v reaches past the grid
+    kd_ref, kv_ref = _brute_eq1_eq2(occ, vel, centres, l_d, l_v)
+    kd = position_classification(occ, l_d, SIZE)
+    kv = velocity_classification(occ, vel, l_v, SIZE)
+    assert kd.shape == kv.shape == occ.shape
+    np.testing.assert_allclose(kd, kd_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(kv, kv_ref, rtol=1e-9, atol=1e-9)
+    # The fields are not trivial: most voxels get something, and the direction term matters.
+    assert (kd_ref > 0).mean() > 0.5 and (kv_ref > 0).mean() > 0.5
+    assert kd_ref.max() > 0.5 and kv_ref.max() > 0.5
+    # The comparison sees the direction of motion: reversed velocities give another field.
+    assert np.abs(velocity_classification(occ, -vel, l_v, SIZE) - kv_ref).max() > 0.1
+
+
+def test_eq1_eq2_brute_force_with_thresholds_off_the_lattice():
+    # 0.17 / 0.05 and 0.33 / 0.05 are no lattice distance: no voxel sits on a threshold.
+    occ, vel = _random_fields(7, steps=2, density=0.04)
+    _, centres = _centres()
+    kd_ref, kv_ref = _brute_eq1_eq2(occ, vel, centres, 0.17, 0.33)
+    np.testing.assert_allclose(position_classification(occ, 0.17, SIZE), kd_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(velocity_classification(occ, vel, 0.33, SIZE), kv_ref, rtol=1e-9, atol=1e-9)
+
+
+def test_eq5_matches_brute_force_with_weights_planes_and_zones():
+    from camplace.occupancy import Occupancy
+
+    occ, vel = _random_fields(3, steps=4)
+    grid, centres = _centres()
+    rng = np.random.default_rng(11)
+    static = (rng.random(SHAPE) < 0.05) & ~occ.any(axis=0)
+    static[0, 0, 0] = True
+    planes = (AccessPlane("front", (0.0, 0.15, 0.0), (0.0, 1.0, 0.0), 0.2),
+              AccessPlane("slanted", (0.1, 0.3, 0.4), (1.0, -2.0, 0.5), 0.1))       # not a unit normal
+    zones = (WorkerZone("bench", (-0.25, 0.2, 0.2), (-0.1, 0.3, 0.4), 0.2),
+             WorkerZone("spot", (0.2, 0.4, 0.5), (0.2, 0.4, 0.5), 0.15))              # a point
+    params = ImportanceParams(l_d=0.2, l_v=0.4, w_d=2.5, w_v=0.7,
+                              extra=(ClassificationTerm("impact_energy", 0.3, (("l_max", 0.22),)),))
+    cell = make_cell([box_body("c", (0.0, 0.3, 0.45), (0.05, 0.05, 0.05))], grid=grid, steps=4,
+                     access_planes=planes, worker_zones=zones, importance=params)
+    k = compute_importance(cell, Occupancy(occ, vel.astype(np.float32), static)).importance
+
+    kd, kv = _brute_eq1_eq2(occ, vel, centres, 0.2, 0.4)
+    energy = np.zeros(occ.shape)                       # impact_energy: Σ ||v_i||² (L − d)/L within L
+    for t in range(occ.shape[0]):
+        for o in map(tuple, np.argwhere(occ[t])):
+            v = vel[(t,) + o]
+            for p in np.ndindex(SHAPE):
+                d = float(np.linalg.norm(centres[p] - centres[o]))
+                if d < 0.22:
+                    energy[(t,) + p] += float(v @ v) * (0.22 - d) / 0.22
+    fw = np.zeros(SHAPE)
+    for p in np.ndindex(SHAPE):
+        c = centres[p]
+        for plane in planes:
+            n = np.asarray(plane.normal) / np.linalg.norm(plane.normal)
+            d = abs(float((c - plane.point) @ n))
+            fw[p] += max(0.0, (plane.l_max - d) / plane.l_max)
+        for zone in zones:
+            nearest = np.clip(c, zone.min, zone.max)
+            d = float(np.linalg.norm(c - nearest))
+            fw[p] += max(0.0, (zone.l_max - d) / zone.l_max)
+    ref = fw * (2.5 * kd + 0.7 * kv + 0.3 * energy)
+    ref[occ] = 0.0
+    ref[:, static] = 0.0
+    assert (fw == 0).any() and (fw > 1).any()          # some voxels out of reach, some under two terms
+    assert k.dtype == np.float32
+    np.testing.assert_allclose(k, ref, rtol=2e-6, atol=1e-9 * ref.max())
+    assert (ref > 0).sum() > 0.3 * ref.size
