@@ -1,8 +1,10 @@
 """Hazard and static occupancy of the voxel grid, and the mean hazard velocity per voxel.
 
 A voxel is occupied when any part of a mesh lies in it: the surface is sampled densely
-(points at most half a voxel apart) and, for closed meshes, the interior is filled with a
-lattice of points. Sample points are fixed on the material (barycentric on faces, rigidly
+(points at most half a voxel apart) and the interior of every closed part is filled with a
+lattice of points. Closed parts are found on a copy with coincident vertices merged (STL
+files repeat vertices per triangle, DAE/OBJ files along seams); the inside test is the winding
+number, so neither the file's vertex numbering nor its winding direction matters. Sample points are fixed on the material (barycentric on faces, rigidly
 carried interior points), so finite differences of their positions give true velocities.
 """
 
