@@ -1,7 +1,9 @@
 """The UR3 sample cell (sample_scenes/ur3_cell): waypoints, importance, planner vs baseline.
 
 Runs on ``cell_coarse.toml`` (0.10 m voxels, 20 steps, 54 candidates) so the whole file
-takes seconds; ``cell.toml`` is only loaded, to check its size.
+takes seconds; ``cell.toml`` is only loaded, to check its size. The figures asserted here are
+the ones docs/ur3_experiment.md ("Tests") and sample_scenes/ur3_cell/README.md print; the
+exact plans are snapshots in tests/test_snapshots.py.
 """
 
 import sys
@@ -43,11 +45,16 @@ def planned(coarse):
 def test_tool_reaches_every_station():
     rows = make_waypoints.check_waypoints(COARSE)
     labels = [label for label, _, _ in rows]
-    for working in ("C_pick", "A_screw", "C_pick_2", "B_screw"):
-        assert working in labels
+    # The C-A-C-B cycle, each station approached, worked at, dwelt at and left, in file order.
+    assert labels == [f"{s}_{p}" for s, p in [("C", "above"), ("C", "pick"), ("C", "pick_end"), ("C", "retreat"),
+                                              ("A", "above"), ("A", "screw"), ("A", "screw_end"), ("A", "retreat"),
+                                              ("C", "above_2"), ("C", "pick_2"), ("C", "pick_2_end"), ("C", "retreat_2"),
+                                              ("B", "above"), ("B", "screw"), ("B", "screw_end"), ("B", "retreat")]]
+    assert make_waypoints.POS_TOL == 1e-3 and make_waypoints.AXIS_TOL_DEG == 1.0     # the documented tolerances
     for label, pos_err, axis_err in rows:
-        assert pos_err < make_waypoints.POS_TOL, (label, pos_err)        # tool tip within 1 mm
-        assert axis_err < make_waypoints.AXIS_TOL_DEG, (label, axis_err)  # tool vertical within 1°
+        # The IK solution in the file is far inside them (measured: <= 0.5 µm, <= 1e-4°).
+        assert 0.0 <= pos_err < 1e-5, (label, pos_err)
+        assert 0.0 <= axis_err < 0.01, (label, axis_err)
 
 
 def _arm_distance(cell, occupied):
@@ -74,10 +81,26 @@ def test_importance_is_highest_next_to_the_arm(coarse):
     near = (dist > 0) & (dist <= 0.1 + 1e-9)
     far = dist >= 0.3 - 1e-9
     assert near.any() and far.any()
-    assert k[near].mean() > 2 * k[far].mean()
+    assert k[near].mean() > 50 * k[far].mean()            # docs: about 200 times
     # Nothing is important beyond l_v = 0.4 m from the arm, and occupied voxels carry no importance.
     assert not k[dist >= cell.importance.l_v + 1e-9].any()
     assert not k[occupied].any()
+    assert not k[:, prepared.occupancy.static_occupied].any()
+
+
+def test_importance_centre_lies_over_the_table_inside_the_swept_volume(coarse):
+    from camplace.coverage import importance_centre
+
+    cell, prepared, imp = coarse
+    weights = prepared.support.gather(imp.importance).astype(np.float64)
+    centre = importance_centre(cell.grid, prepared.support, weights)
+    table = next(s for s in cell.static if s.name == "table")
+    lo, hi = np.asarray(table.vertices).min(axis=0), np.asarray(table.vertices).max(axis=0)
+    np.testing.assert_allclose([lo, hi], [(-0.6, -0.4, 0.0), (0.6, 0.4, 0.75)], atol=1e-9)
+    assert np.all(centre[:2] > lo[:2]) and np.all(centre[:2] < hi[:2]), centre
+    # Inside the robot's swept volume (sample_scenes/ur3_cell/README.md, "Voxel grid"), above the table top.
+    swept_lo, swept_hi = np.array([-0.288, -0.290, 0.749]), np.array([0.391, 0.276, 1.250])
+    assert np.all(centre > swept_lo) and np.all(centre < swept_hi), centre
 
 
 def test_planner_coverage_rises_with_each_camera(planned):
@@ -85,17 +108,43 @@ def test_planner_coverage_rises_with_each_camera(planned):
     cumulative = [c.coverage for c in planned.cameras]
     assert all(c.gain > 0 for c in planned.cameras)
     assert cumulative[0] < cumulative[1] < cumulative[2] <= 1.0 + 1e-12
+    # docs/ur3_experiment.md: "On the coarse cell it reaches 94.6 / 99.8 / 100 %."
+    assert [round(100 * c, 1) for c in cumulative] == [94.6, 99.8, 100.0], cumulative
+    assert [c.gain for c in planned.cameras] == pytest.approx(np.diff([0.0] + cumulative), abs=1e-12)
     assert planned.coverage == pytest.approx(cumulative[-1])
     cps = planned.coverage_per_step
+    assert cps.shape == (20,)
     assert np.all((cps >= 0) & (cps <= 1.0 + 1e-12))
+    assert cps.min() > 0.99                                   # three cameras watch every step
+
+
+def test_first_camera_sits_in_the_front_bar_looking_down_at_the_arm(coarse, planned):
+    cell, prepared, imp = coarse
+    first = planned.cameras[0]
+    volume = cell.mount_volumes[prepared.candidate_volume[first.candidate]]
+    assert volume.name == "front"                             # the bar above the operator's edge
+    np.testing.assert_allclose(first.pose.position, prepared.candidates[first.candidate])
+    assert np.all(np.asarray(first.pose.position) >= volume.min) and np.all(np.asarray(first.pose.position) <= volume.max)
+    forward = np.asarray(first.pose.forward)
+    assert forward[2] < -0.5 and forward[1] > 0               # down and into the cell
+    # It looks at the importance centre of gravity of the whole map.
+    from camplace.coverage import importance_centre
+    centre = importance_centre(cell.grid, prepared.support, prepared.support.gather(imp.importance).astype(np.float64))
+    aim = centre - np.asarray(first.pose.position)
+    np.testing.assert_allclose(forward, aim / np.linalg.norm(aim), atol=1e-9)
+    # The other two take the side columns, one each.
+    assert sorted(cell.mount_volumes[prepared.candidate_volume[c.candidate]].name for c in planned.cameras[1:]) == ["left", "right"]
 
 
 def test_planner_beats_the_baseline_mean(coarse, planned):
     _, prepared, imp = coarse
     results = baseline.evaluate_baseline(prepared, imp, counts=(1, 2, 3), samples=10)
+    assert sorted(results) == [1, 2, 3]
     for n, (placements, cov) in results.items():
         assert len(placements) == 10 and np.all((cov >= 0) & (cov <= 1))
         assert planned.cameras[n - 1].coverage > cov.mean(), (n, planned.cameras[n - 1].coverage, cov.mean())
+    # docs/ur3_experiment.md: "The baseline means on the coarse cell are 82.5 / 95.8 / 99.8 %."
+    assert [round(100 * results[n][1].mean(), 1) for n in (1, 2, 3)] == [82.5, 95.8, 99.8]
 
 
 def test_baseline_generator_is_seeded_and_follows_its_plan(coarse):
@@ -123,7 +172,14 @@ def test_baseline_generator_is_seeded_and_follows_its_plan(coarse):
 
 def test_full_cell_has_enough_steps_and_candidates():
     cell = load_cell(SCENE / "cell.toml")
-    assert cell.steps >= 50
+    # sample_scenes/ur3_cell/README.md: 0.2 s steps over a 14 s cycle, a 30 x 28 x 18 grid of 5 cm voxels,
+    # candidates 375 / 459 / 459 = 1293 at 0.05 m.
+    assert cell.steps == 70 and cell.steps >= 50             # the paper's guidance: at least 50 steps
+    assert cell.period == pytest.approx(14.0)
+    assert cell.grid.shape == (30, 28, 18) and cell.grid.voxel_size == pytest.approx(0.05)
     candidates, owner = candidate_positions(cell)
-    assert len(candidates) >= 1000
-    assert set(owner.tolist()) == {0, 1, 2}
+    assert [v.name for v in cell.mount_volumes] == ["front", "left", "right"]
+    assert np.bincount(owner).tolist() == [375, 459, 459]
+    for i, v in enumerate(cell.mount_volumes):
+        inside = (candidates[owner == i] >= np.asarray(v.min) - 1e-9) & (candidates[owner == i] <= np.asarray(v.max) + 1e-9)
+        assert inside.all(), v.name
