@@ -1,0 +1,185 @@
+"""Property-based fuzzing of the cell loader: mutations of the valid arm2 cell either load or
+raise CellError — never another exception.
+
+Mutations: dropped keys, swapped types, extreme numbers (nan, inf, huge, tiny, negative, the
+int64 limits), lists of the wrong length, unknown keys, unicode strings, extra sections
+built from templates, and (separately) raw byte/text damage to the file itself. Every example
+is parsed (:func:`parse_cell_data`, no file I/O); about one in eight that parse is also built
+(:func:`build_workcell`: meshes, URDF, FK) when its cycle and grid are small.
+"""
+
+import copy
+import math
+import tempfile
+import tomllib
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.configuration import set_hypothesis_home_dir
+
+from camplace.cellfile import CellSpec, build_workcell, parse_cell, parse_cell_data
+from camplace.errors import CellError
+from camplace.workcell import Workcell
+
+# Hypothesis' caches go to the temp folder, not a .hypothesis/ in the shared working tree
+# (the example database is off anyway: database=None below).
+set_hypothesis_home_dir(Path(tempfile.gettempdir()) / "camplace-hypothesis")
+
+DATA = Path(__file__).parent / "data"
+BASE = tomllib.loads((DATA / "arm2_cell.toml").read_text())
+
+MESH_FILES = {
+    "good.obj": b"v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n",
+    "empty.stl": b"solid empty\nendsolid empty\n",
+    "garbage.stl": bytes(range(256)) * 3,
+    "nan.obj": b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    "badindex.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
+}
+NAMES = ["arm2.urdf", "", ".", "..", "/etc/passwd", "nope.stl", *MESH_FILES, "box", "mesh", "cylinder", "custom",
+         "d435-rgb", "d435-depth", "embree", "paper", "voxel", "impact_energy", "position", "velocity", "collision",
+         "visual", "pan", "lift", "arm", "base", "post", "package://nothing/x.stl", "ünïcødé ✓", "a\nb", "\x00"]
+SPECIAL_NUMBERS = [0, -1, 1, 2, 3, 0.0, -0.0, 0.5, 1e-300, -1e-300, 5e-324, 1e-9, 1e-5, 1e9, -1e9, 1e300, -1e300,
+                   1.7976931348623157e308, math.nan, math.inf, -math.inf, 2 ** 63 - 1, -2 ** 63, 640.7, 179.9, 180, 1e6]
+TEMPLATES = {
+    ("importance", "functions"): {"name": "impact_energy", "weight": 1.0, "params": {"l_max": 0.3}},
+    ("worker_zones",): {"name": "bench", "min": [0.0, 0.0, 0.0], "max": [0.2, 0.2, 1.0], "l_max": 0.5},
+    ("static",): {"name": "part", "shape": "mesh", "file": "good.obj", "position": [0.0, 0.0, 0.5]},
+    ("robot", "tools"): {"name": "clamp", "link": "arm", "shape": "cylinder", "radius": 0.02, "length": 0.1},
+    ("access_planes",): {"name": "side", "point": [0.6, 0.0, 0.0], "normal": [1.0, 0.0, 0.0], "l_max": 0.8},
+    ("mount_volumes",): {"name": "top", "min": [-0.2, -0.2, 1.3], "max": [0.2, 0.2, 1.3], "spacing": 0.2},
+}
+
+numbers = st.one_of(st.sampled_from(SPECIAL_NUMBERS), st.floats(allow_nan=True, allow_infinity=True),
+                    st.integers(-2 ** 63, 2 ** 63 - 1))
+strings = st.one_of(st.sampled_from(NAMES), st.text(max_size=12))
+scalars = st.one_of(numbers, strings, st.booleans(), st.datetimes(), st.dates(), st.times())
+values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=5),
+                                                       st.dictionaries(strings, inner, max_size=4)), max_leaves=8)
+
+
+def _paths(node, prefix=()):
+    """Every path (tuple of keys / indices) into a document, the root included."""
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, prefix + (i,))
+
+
+def _at(doc, path):
+    for p in path:
+        doc = doc[p]
+    return doc
+
+
+def _mutate(doc, data):
+    paths = list(_paths(doc))
+    path = data.draw(st.sampled_from(paths), label="path")
+    action = data.draw(st.sampled_from(["replace", "delete", "unknown_key", "resize", "scale", "template", "numeric_list"]),
+                       label="action")
+    target = _at(doc, path)
+    if action == "template":
+        where, template = data.draw(st.sampled_from(sorted(TEMPLATES.items())), label="template")
+        parent = doc
+        for key in where[:-1]:
+            parent = parent.setdefault(key, {}) if isinstance(parent, dict) else parent
+        if isinstance(parent, dict):
+            existing = parent.get(where[-1])
+            if isinstance(existing, list):
+                existing.append(copy.deepcopy(template))
+            else:
+                parent[where[-1]] = [copy.deepcopy(template)]
+        return doc
+    if action == "unknown_key" and isinstance(target, dict):
+        target[data.draw(strings, label="key")] = data.draw(values, label="value")
+        return doc
+    if action == "resize" and isinstance(target, list):
+        if target and data.draw(st.booleans(), label="shrink"):
+            del target[data.draw(st.integers(0, len(target) - 1), label="index")]
+        else:
+            target.append(copy.deepcopy(target[0]) if target and data.draw(st.booleans()) else data.draw(values))
+        return doc
+    if action == "numeric_list" and isinstance(target, list):
+        target[:] = data.draw(st.lists(numbers, min_size=0, max_size=5), label="numbers")
+        return doc
+    if not path:
+        return doc
+    parent, key = _at(doc, path[:-1]), path[-1]
+    if action == "delete":
+        del parent[key]
+    elif action == "scale" and isinstance(target, (int, float)) and not isinstance(target, bool):
+        factor = data.draw(st.sampled_from([0, -1, 1e-300, 1e-6, 1e6, 1e300, math.nan, math.inf]), label="factor")
+        parent[key] = target * factor
+    else:
+        parent[key] = data.draw(values, label="value")
+    return doc
+
+
+@pytest.fixture(scope="module")
+def cell_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fuzzcell")
+    (folder / "arm2.urdf").write_text((DATA / "arm2.urdf").read_text())
+    for name, content in MESH_FILES.items():
+        (folder / name).write_bytes(content)
+    return folder
+
+
+COUNTS = {"examples": 0, "parsed": 0, "built": 0, "refused": 0}
+
+
+@settings(max_examples=2000, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_mutated_cells_load_or_raise_cell_error(cell_dir, data):
+    doc = copy.deepcopy(BASE)
+    for _ in range(data.draw(st.integers(1, 4), label="mutations")):
+        doc = _mutate(doc, data)
+    COUNTS["examples"] += 1
+    try:
+        spec = parse_cell_data(doc, cell_dir / "cell.toml")
+    except CellError as exc:
+        COUNTS["refused"] += 1
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert isinstance(spec, CellSpec)
+    COUNTS["parsed"] += 1
+    if not data.draw(st.integers(0, 7), label="build?") == 0 or spec.steps > 60 or spec.grid.size > 100_000:
+        return
+    try:
+        cell = build_workcell(spec)
+    except CellError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert isinstance(cell, Workcell) and cell.steps == spec.steps
+    COUNTS["built"] += 1
+
+
+@settings(max_examples=300, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cut=st.integers(0, 10_000), junk=st.binary(max_size=40), mode=st.sampled_from(["insert", "truncate", "replace"]))
+def test_damaged_cell_files_load_or_raise_cell_error(tmp_path_factory, cut, junk, mode):
+    folder = tmp_path_factory.mktemp("damaged", numbered=True)
+    (folder / "arm2.urdf").write_text((DATA / "arm2.urdf").read_text())
+    raw = (DATA / "arm2_cell.toml").read_bytes()
+    cut = cut % (len(raw) + 1)
+    raw = {"insert": raw[:cut] + junk + raw[cut:], "truncate": raw[:cut],
+           "replace": raw[:cut] + junk + raw[cut + len(junk):]}[mode]
+    path = folder / "cell.toml"
+    path.write_bytes(raw)
+    try:
+        spec = parse_cell(path)
+    except CellError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert isinstance(spec, CellSpec)
+
+
+def test_fuzz_reached_every_outcome():
+    """The mutation test above ran (same module, earlier) and hit refusals, parses and builds."""
+    if COUNTS["examples"] == 0:
+        pytest.skip("run together with test_mutated_cells_load_or_raise_cell_error")
+    print(COUNTS)
+    assert COUNTS["refused"] > 0 and COUNTS["parsed"] > 0 and COUNTS["built"] > 0, COUNTS
