@@ -31,13 +31,15 @@ bench: $(STAMP)
 
 include mk/blender.mk
 
-.PHONY: blender-real-addon-check
-blender-real-addon-check: blender-chroot extension
-	tests/blender/real_addon_check.sh
+# The real-Blender comparison runs the core CLI; the UR3 picture needs example-robot-data.
+_blender-real-addon-check docs-images: $(STAMP)
 
-# Core + CLI + UR3 cell, the add-on in the bpy module (Blender 5.0.1), and a real
-# Blender 4.3 binary in a Debian trixie chroot (needs root; cached in /var/cache/camplace).
-test: test-core test-blender blender-real-check blender-real-addon-check
+# Core + CLI + UR3 cell (.venv), the add-on in the bpy module (Blender 5.0.1, .venv-bpy), and a
+# real Blender 4.3 binary in a Debian trixie chroot (cached in /var/cache/camplace). The last
+# tier needs root; for anyone else it prints one line saying so and is skipped (CI runs as root).
+# It starts after the other two (also under -j): its sub-make rebuilds the zips tier 1 reads.
+test: test-core test-blender
+	@$(MAKE) --no-print-directory test-real-blender
 
 clean: clean-blender
 	rm -rf out

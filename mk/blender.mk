@@ -10,9 +10,17 @@
 #   extension           one zip per platform in $(EXT_DIST)/, each validated
 #   test-blender        tier 1: build the zips, then pytest tests/blender inside the bpy module
 #   blender-chroot      provision the Debian trixie chroot with a real Blender 4.3 ($(CAMPLACE_CHROOT))
-#   blender-real-check  tier 2: install the linux zip into real Blender, GUI screenshot
+#   blender-real-check  tier 2: install the linux zip into real Blender, GUI screenshot (out/real_blender/)
+#   blender-real-addon-check  tier 2: the add-on's batch commands and modal plan in real Blender,
+#                       its plan compared with the core CLI's (out/addon_real_check/; needs .venv)
+#   test-real-blender   both tier-2 checks
+#   docs-images         the real-Blender pictures of the docs, written to docs/images/ (needs .venv)
 #   clean-blender       remove $(EXT_DIST) (wheels/, the venv and the chroot are caches and kept)
+#
+# The tier-2 targets need root (debootstrap, mount, chroot).  Run by anyone else they print one
+# line, $(REAL_BLENDER_SKIP), and succeed without building or touching anything.
 
+BLENDER_MK_TOP := $(abspath $(firstword $(MAKEFILE_LIST)))
 BLENDER_MK_DIR := $(patsubst %/,%,$(dir $(lastword $(MAKEFILE_LIST))))
 CAMPLACE_ROOT  ?= $(abspath $(BLENDER_MK_DIR)/..)
 
@@ -34,8 +42,12 @@ BPY_SITE     = $(BPY_VENV)/lib/python3.11/site-packages
 BLENDER_EXT ?= $(BPY_SITE)/bpy/$(BPY_SERIES)/scripts/addons_core/bl_pkg/cli/blender_ext.py
 BPY_STAMP    = $(BPY_VENV)/.camplace-bpy-venv
 EXT_ZIPS     = $(foreach p,$(EXT_PLATFORMS),$(EXT_DIST)/$(EXT_ID)-$(EXT_VERSION)-$(p).zip)
+EXT_LINUX_ZIP = $(EXT_DIST)/$(EXT_ID)-$(EXT_VERSION)-linux_x64.zip
+DOCS_IMAGES_OUT ?= $(CAMPLACE_ROOT)/out/docs_images
 
-.PHONY: blender-wheels bpy-venv extension test-blender blender-chroot blender-real-check clean-blender
+.PHONY: blender-wheels bpy-venv extension test-blender blender-chroot blender-real-check \
+        blender-real-addon-check test-real-blender docs-images clean-blender \
+        _blender-real-check _blender-real-addon-check _test-real-blender
 
 blender-wheels:
 	$(PYTHON) $(CAMPLACE_ROOT)/scripts/fetch_wheels.py
@@ -78,8 +90,38 @@ test-blender: extension
 blender-chroot:
 	$(CAMPLACE_ROOT)/scripts/provision_blender_chroot.sh
 
-blender-real-check: blender-chroot extension
-	$(CAMPLACE_ROOT)/scripts/real_blender_check.sh $(EXT_DIST)/$(EXT_ID)-$(EXT_VERSION)-linux_x64.zip
+# Tier 2 (root only).  The public targets test `id -u` first and, as root, run the underscored
+# ones in a sub-make (of the same top-level makefile), so that nothing (zips, chroot) is built
+# for a user who cannot run them.
+REAL_BLENDER_SKIP ?= real-Blender tier skipped: needs root for the Debian chroot (run make test as root, as CI does)
+ROOT_OR_SKIP = if [ "$$(id -u)" -ne 0 ]; then echo "$(REAL_BLENDER_SKIP)"; exit 0; fi
+SUBMAKE = $(MAKE) --no-print-directory -f $(BLENDER_MK_TOP)
+
+blender-real-check:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check
+
+blender-real-addon-check:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-addon-check
+
+test-real-blender:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check
+
+_blender-real-check: blender-chroot extension
+	$(CAMPLACE_ROOT)/scripts/real_blender_check.sh $(EXT_LINUX_ZIP)
+
+# Needs the core venv (.venv) for the CLI plan it compares with; the top-level Makefile adds it.
+_blender-real-addon-check: blender-chroot extension
+	$(CAMPLACE_ROOT)/tests/blender/real_addon_check.sh $(EXT_LINUX_ZIP)
+
+# The docs' pictures: the only target that writes into docs/images/ (tests write to out/).
+# Root only; needs .venv (example-robot-data for the UR3 cell), which the top-level Makefile adds.
+docs-images: blender-chroot extension
+	OUT_DIR=$(DOCS_IMAGES_OUT)/gui $(CAMPLACE_ROOT)/scripts/real_blender_check.sh $(EXT_LINUX_ZIP)
+	OUT_DIR=$(DOCS_IMAGES_OUT)/ur3 $(CAMPLACE_ROOT)/scripts/ur3_gui_screenshot.sh $(EXT_LINUX_ZIP)
+	mkdir -p $(CAMPLACE_ROOT)/docs/images
+	cp $(DOCS_IMAGES_OUT)/gui/shot.png $(CAMPLACE_ROOT)/docs/images/blender_gui.png
+	cp $(DOCS_IMAGES_OUT)/ur3/shot.png $(CAMPLACE_ROOT)/docs/images/blender_ur3_plan.png
+	@echo "docs-images: docs/images/blender_gui.png, docs/images/blender_ur3_plan.png"
 
 clean-blender:
 	rm -rf $(EXT_DIST)

@@ -10,33 +10,26 @@
 #      trimesh/embreex/yourdfpy/lxml/collada import from the extension's wheels (embree ray test,
 #      a URDF parsed, the bundled core imported); also turns the splash screen off for step 3
 #   3. the GUI under `Xvfb :99 -screen 0 1600x1000x24`, with scripts/blender_gui_probe.py opening
-#      the 3D View sidebar on the CamPlace tab; `xwd -root -silent | convert xwd:- shot.png`
+#      the 3D View sidebar on the CamPlace tab; `xwd -root -silent | convert xwd:- shot.png`, which
+#      must be 1600x1000 and not blank (grey mean and standard deviation > 0.02)
 #   4. fails when a Blender log has "Traceback" or "Error"
-# Output: $OUT_DIR (default out/real_blender/): logs, check.json, gui_ready.json, shot.png; the
-# screenshot is copied to docs/images/blender_gui.png.
+# Output: $OUT_DIR (default out/real_blender/, inside the repository): logs, check.json,
+# gui_ready.json, shot.png. Nothing tracked is written; `make docs-images` copies shot.png to
+# docs/images/blender_gui.png.
 #   CAMPLACE_CHROOT   chroot directory (default /var/cache/camplace/trixie)
 set -euo pipefail
 
-REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BC_NAME=real_blender
+source "$(dirname "${BASH_SOURCE[0]}")/blender_common.sh"
+REPO="$CAMPLACE_REPO"
 
 if [[ "${1:-}" != "--inside" ]]; then
     # ---- on the host ----
-    version="$(sed -n 's/^version *= *"\(.*\)"/\1/p' "$REPO/blender_manifest.toml")"
-    zip="$(realpath "${1:-$REPO/dist/camplace-$version-linux_x64.zip}")"
-    out="${OUT_DIR:-$REPO/out/real_blender}"
-    [[ -f "$zip" ]] || { echo "real_blender_check: no $zip; run make -f mk/blender.mk extension" >&2; exit 1; }
-    case "$zip" in "$REPO"/*) ;; *) echo "real_blender_check: $zip must lie inside $REPO" >&2; exit 1 ;; esac
-    mkdir -p "$out"
-    out="$(realpath "$out")"
-    case "$out" in "$REPO"/*) ;; *) echo "real_blender_check: OUT_DIR must lie inside $REPO" >&2; exit 1 ;; esac
-    rm -f "$out"/*.log "$out"/*.json "$out"/shot.png "$out"/screenshot.done
-    "$REPO/scripts/provision_blender_chroot.sh"
+    bc_host_setup "$REPO/out/real_blender" "${1:-}"
+    rm -f "$BC_OUT"/*.log "$BC_OUT"/*.json "$BC_OUT"/shot.png "$BC_OUT"/screenshot.done
     start=$(date +%s)
-    "$REPO/scripts/in_chroot.sh" bash /repo/scripts/real_blender_check.sh --inside \
-        "/repo/${zip#"$REPO"/}" "/repo/${out#"$REPO"/}"
-    mkdir -p "$REPO/docs/images"
-    cp "$out/shot.png" "$REPO/docs/images/blender_gui.png"
-    echo "real_blender_check: OK in $(( $(date +%s) - start )) s; screenshot docs/images/blender_gui.png"
+    bc_in_chroot bash /repo/scripts/real_blender_check.sh --inside "$(bc_in_repo "$BC_ZIP")" "$(bc_in_repo "$BC_OUT")"
+    echo "real_blender_check: OK in $(( $(date +%s) - start )) s; screenshot ${BC_OUT#"$REPO"/}/shot.png"
     exit 0
 fi
 
@@ -44,22 +37,12 @@ fi
 zip="$2"
 out="$3"
 DISPLAY_NUM=99
-pids=()
-cleanup() {
-    local p
-    for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
-    for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
-}
-trap cleanup EXIT
-
-step() { printf '[real_blender] %s\n' "$*" >&2; }
+step() { bc_step "$@"; }
 
 step "blender --version: $(blender --version 2>/dev/null | head -n1)"
 
 step "1/3 install $zip"
-timeout 300 blender -b --command extension install-file -r user_default -e "$zip" >"$out/install.log" 2>&1 || {
-    cat "$out/install.log" >&2; step "install failed"; exit 1; }
-grep -q 'Installed "camplace"' "$out/install.log" || { cat "$out/install.log" >&2; exit 1; }
+bc_install "$zip" "$out/install.log"
 
 step "2/3 add-on enabled, bundled wheels import (blender -b --python-expr)"
 cat >"$out/probe.urdf" <<'URDF'
@@ -109,26 +92,20 @@ grep -q '^CHECK OK' "$out/check.log" || { cat "$out/check.log" >&2; exit 1; }
 step "   $(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("Python", d["python"], "numpy", d["numpy"], "trimesh", d["trimesh"])' "$out/check.json")"
 
 step "3/3 GUI under Xvfb :$DISPLAY_NUM, sidebar on the CamPlace tab, screenshot"
-rm -f "/tmp/.X11-unix/X$DISPLAY_NUM" "/tmp/.X$DISPLAY_NUM-lock"
-Xvfb ":$DISPLAY_NUM" -screen 0 1600x1000x24 -nolisten tcp >"$out/xvfb.log" 2>&1 &
-pids+=($!)
-for _ in $(seq 100); do [[ -S "/tmp/.X11-unix/X$DISPLAY_NUM" ]] && break; sleep 0.1; done
-[[ -S "/tmp/.X11-unix/X$DISPLAY_NUM" ]] || { cat "$out/xvfb.log" >&2; step "Xvfb did not start"; exit 1; }
-export DISPLAY=":$DISPLAY_NUM"
+bc_xvfb "$DISPLAY_NUM" 1600x1000 "$out/xvfb.log"
 ready="$out/gui_ready.json"
 done_flag="$out/screenshot.done"
 # --enable-event-simulate: Blender < 5.0 can only switch sidebar tabs by (simulated) input.
-timeout 300 blender --window-geometry 0 0 1600 1000 --enable-event-simulate --python /repo/scripts/blender_gui_probe.py -- \
-    "$ready" "$done_flag" >"$out/gui.log" 2>&1 &
-blender_pid=$!
-pids+=($blender_pid)
+bc_spawn timeout 300 blender --window-geometry 0 0 1600 1000 --enable-event-simulate \
+    --python /repo/scripts/blender_gui_probe.py -- "$ready" "$done_flag" >"$out/gui.log" 2>&1
+blender_pid=$BC_PID
 for _ in $(seq 1200); do
     [[ -f "$ready" ]] && break
     kill -0 "$blender_pid" 2>/dev/null || break
     sleep 0.1
 done
 [[ -f "$ready" ]] || { cat "$out/gui.log" >&2; step "the GUI did not get ready"; exit 1; }
-xwd -root -silent -display "$DISPLAY" | convert xwd:- "$out/shot.png"
+bc_screenshot "$out/shot.png"
 touch "$done_flag"
 gui_rc=0
 wait "$blender_pid" || gui_rc=$?
@@ -141,8 +118,7 @@ assert info["view3d"] and all(a["sidebar_shown"] and a["category"] == "CamPlace"
 print("[real_blender]    window", info["window_size"], "3D view", info["view3d"][0]["area_size"],
       "sidebar width", info["view3d"][0]["sidebar_width"], file=sys.stderr)
 PY
-[[ -s "$out/shot.png" ]] || { step "no screenshot"; exit 1; }
-step "   screenshot $(identify -format '%wx%h' "$out/shot.png" 2>/dev/null) -> $out/shot.png"
+bc_check_image "$out/shot.png" 1600 1000
 
 # Blender prints errors of add-ons, registration and Python to its log, often without failing.
 if grep -nE 'Traceback|Error' "$out/install.log" "$out/check.log" "$out/gui.log"; then

@@ -15,34 +15,26 @@
 #      view framed on the workspace and cameras, the sidebar on the CamPlace tab); once it prints
 #      UR3_GUI_READY, `xwd -root -silent | convert xwd:- shot.png`
 #   5. fails when a Blender log has "Traceback"
-# Output: $OUT_DIR (default out/ur3_gui/): logs, ur3.blend, ur3_planned.blend, plan/, gui_ready.json, shot.png; the screenshot
-# is copied to docs/images/blender_ur3_plan.png.
+#      and when the screenshot is not 1600x1000 or blank
+# Output: $OUT_DIR (default out/ur3_gui/): logs, ur3.blend, ur3_planned.blend, plan/, gui_ready.json, shot.png.
+# Nothing tracked is written; `make docs-images` copies shot.png to docs/images/blender_ur3_plan.png.
 #   CAMPLACE_CHROOT   chroot directory (default /var/cache/camplace/trixie)
 set -euo pipefail
 
-REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BC_NAME=ur3_gui
+source "$(dirname "${BASH_SOURCE[0]}")/blender_common.sh"
+REPO="$CAMPLACE_REPO"
 DISPLAY_NUM=97
 
 if [[ "${1:-}" != "--inside" ]]; then
     # ---- on the host ----
-    version="$(sed -n 's/^version *= *"\(.*\)"/\1/p' "$REPO/blender_manifest.toml")"
-    zip="$(realpath "${1:-$REPO/dist/camplace-$version-linux_x64.zip}")"
-    out="${OUT_DIR:-$REPO/out/ur3_gui}"
-    [[ -f "$zip" ]] || { echo "ur3_gui_screenshot: no $zip; run make extension" >&2; exit 1; }
-    case "$zip" in "$REPO"/*) ;; *) echo "ur3_gui_screenshot: $zip must lie inside $REPO" >&2; exit 1 ;; esac
-    [[ -d "$REPO/.venv/lib/python3.11/site-packages/cmeel.prefix/share/example-robot-data" ]] || {
-        echo "ur3_gui_screenshot: the project venv .venv (with example-robot-data) is missing" >&2; exit 1; }
-    mkdir -p "$out"
-    out="$(realpath "$out")"
-    case "$out" in "$REPO"/*) ;; *) echo "ur3_gui_screenshot: OUT_DIR must lie inside $REPO" >&2; exit 1 ;; esac
-    rm -rf "$out"/*.log "$out"/*.json "$out"/*.blend "$out"/shot.png "$out"/screenshot.done "$out"/plan
-    "$REPO/scripts/provision_blender_chroot.sh"
+    [[ -d "$REPO/.venv/lib/python3.11/site-packages/cmeel.prefix/share/example-robot-data" ]] || \
+        bc_fail "the project venv .venv (with example-robot-data) is missing; run make venv"
+    bc_host_setup "$REPO/out/ur3_gui" "${1:-}"
+    rm -rf "$BC_OUT"/*.log "$BC_OUT"/*.json "$BC_OUT"/*.blend "$BC_OUT"/shot.png "$BC_OUT"/screenshot.done "$BC_OUT"/plan
     start=$(date +%s)
-    "$REPO/scripts/in_chroot.sh" bash /repo/scripts/ur3_gui_screenshot.sh --inside \
-        "/repo/${zip#"$REPO"/}" "/repo/${out#"$REPO"/}"
-    mkdir -p "$REPO/docs/images"
-    cp "$out/shot.png" "$REPO/docs/images/blender_ur3_plan.png"
-    echo "ur3_gui_screenshot: OK in $(( $(date +%s) - start )) s; screenshot docs/images/blender_ur3_plan.png"
+    bc_in_chroot bash /repo/scripts/ur3_gui_screenshot.sh --inside "$(bc_in_repo "$BC_ZIP")" "$(bc_in_repo "$BC_OUT")"
+    echo "ur3_gui_screenshot: OK in $(( $(date +%s) - start )) s; screenshot ${BC_OUT#"$REPO"/}/shot.png"
     exit 0
 fi
 
@@ -50,20 +42,11 @@ fi
 zip="$2"
 out="$3"
 work="$out"   # the .blend files stay there for a look afterwards
-pids=()
-cleanup() {
-    local p
-    for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
-    for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
-}
-trap cleanup EXIT
-step() { printf '[ur3_gui] %s\n' "$*" >&2; }
-fail() { [[ -n "${2:-}" && -f "$2" ]] && tail -n 40 "$2" >&2; step "FAIL: $1"; exit 1; }
+step() { bc_step "$@"; }
+fail() { bc_fail "$@"; }
 
 step "1/4 install $zip ($(blender --version 2>/dev/null | head -n1))"
-timeout 300 blender -b --command extension install-file -r user_default -e "$zip" >"$out/install.log" 2>&1 \
-    || fail "install" "$out/install.log"
-grep -q 'Installed "camplace"' "$out/install.log" || fail "install" "$out/install.log"
+bc_install "$zip" "$out/install.log"
 
 step "2/4 import-cell sample_scenes/ur3_cell/cell.toml"
 ROS_PACKAGE_PATH=/repo/.venv/lib/python3.11/site-packages/cmeel.prefix/share \
@@ -76,33 +59,26 @@ timeout 600 blender -b "$work/ur3.blend" --command camplace plan --max-cameras 3
 [[ -f "$out/plan/plan.json" && -f "$work/ur3_planned.blend" ]] || fail "plan outputs" "$out/plan.log"
 
 step "4/4 GUI under Xvfb :$DISPLAY_NUM, importance + CamPlace tab, screenshot"
-rm -f "/tmp/.X11-unix/X$DISPLAY_NUM" "/tmp/.X$DISPLAY_NUM-lock"
-Xvfb ":$DISPLAY_NUM" -screen 0 1600x1000x24 -nolisten tcp >"$out/xvfb.log" 2>&1 &
-pids+=($!)
-for _ in $(seq 100); do [[ -S "/tmp/.X11-unix/X$DISPLAY_NUM" ]] && break; sleep 0.1; done
-[[ -S "/tmp/.X11-unix/X$DISPLAY_NUM" ]] || fail "Xvfb did not start" "$out/xvfb.log"
-export DISPLAY=":$DISPLAY_NUM"
+bc_xvfb "$DISPLAY_NUM" 1600x1000 "$out/xvfb.log"
 ready="$out/gui_ready.json"
 done_flag="$out/screenshot.done"
 # --enable-event-simulate: Blender < 5.0 can only switch sidebar tabs by (simulated) input.
-timeout 400 blender "$work/ur3_planned.blend" --window-geometry 0 0 1600 1000 --enable-event-simulate \
-    --python /repo/scripts/ur3_gui_view.py -- "$ready" "$done_flag" >"$out/gui.log" 2>&1 &
-blender_pid=$!
-pids+=($blender_pid)
+bc_spawn timeout 400 blender "$work/ur3_planned.blend" --window-geometry 0 0 1600 1000 --enable-event-simulate \
+    --python /repo/scripts/ur3_gui_view.py -- "$ready" "$done_flag" >"$out/gui.log" 2>&1
+blender_pid=$BC_PID
 for _ in $(seq 3600); do
     grep -q '^UR3_GUI_READY' "$out/gui.log" 2>/dev/null && [[ -f "$ready" ]] && break
     kill -0 "$blender_pid" 2>/dev/null || break
     sleep 0.1
 done
 [[ -f "$ready" ]] || fail "the GUI did not get ready" "$out/gui.log"
-xwd -root -silent -display "$DISPLAY" | convert xwd:- "$out/shot.png"
+bc_screenshot "$out/shot.png"
 touch "$done_flag"
 gui_rc=0
 wait "$blender_pid" || gui_rc=$?
 [[ $gui_rc -eq 0 ]] || fail "Blender GUI exited with $gui_rc" "$out/gui.log"
-[[ -s "$out/shot.png" ]] || fail "no screenshot"
 step "   $(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("frame", d["frame"], "cameras", d["cameras"], "coverage %.2f%%" % (100 * d["coverage"]))' "$ready")"
-step "   screenshot $(identify -format '%wx%h' "$out/shot.png" 2>/dev/null) -> $out/shot.png"
+bc_check_image "$out/shot.png" 1600 1000
 
 if grep -n 'Traceback' "$out"/*.log; then
     step "FAIL: a Blender log has a Traceback (above)"
