@@ -334,3 +334,28 @@ def test_parse_cell_reads_no_mesh_and_runs_no_fk(tmp_path):
         build_workcell(spec)
     with pytest.raises(Exception):
         spec.name = "x"                                     # frozen
+
+
+def test_budget_counts_match_the_planner_and_allocate_nothing():
+    """budget.candidate_count equals what candidate_positions lays out; the checks are arithmetic."""
+    from camplace import budget
+    from camplace.cellfile import load_cell
+    from camplace.planner import candidate_positions
+    from camplace.workcell import MountVolume
+
+    cell = load_cell(CELL)
+    assert budget.candidate_count(cell.mount_volumes) == len(candidate_positions(cell)[0]) == 22
+    huge = (MountVolume("m", (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 1e-300),)
+    t0 = time.perf_counter()
+    with _AddressSpaceLimit(extra=256 * 2 ** 20):
+        assert budget.candidate_count(huge) > 10 ** 899
+        with pytest.raises(CellError, match=r"mount_volumes\[0\] \('m'\)\.spacing"):
+            budget.check_candidates(huge, 8.0)
+        with pytest.raises(CellError, match="hazard vertices"):
+            budget.check_hazards(vertices=10 ** 6, links=10, steps=10 ** 6, limit_gb=8.0)
+        with pytest.raises(CellError, match="voxel_size"):
+            budget.check_grid(budget.grid_shape((0, 0, 0), (1, 1, 1), 1e-300), 1e-300)
+        with pytest.raises(CellError, match="steps"):
+            budget.cycle_steps(1e300, 1e-300)
+    assert time.perf_counter() - t0 < 1.0
+    assert budget.check_hazards(vertices=1000, links=5, steps=12, limit_gb=8.0) == budget.hazard_bytes(1000, 5, 12)
