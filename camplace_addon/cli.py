@@ -3,8 +3,10 @@
 
 Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 internal error.
 
-- ``plan --out DIR [--max-cameras N] [--target-coverage F] [--save FILE.blend]``: writes
-  plan.json and importance.npz (``core.export``; ``cell.source = "blender:<file>"``).
+- ``plan --out DIR [--max-cameras N] [--target-coverage F] [--visibility M] [--optimizer NAME]
+  [--save FILE.blend]``: writes plan.json and importance.npz through ``core.pipeline`` (as
+  ``camplace plan``; ``cell.source = "blender:<file>"``); ``--save`` also writes the cameras into
+  the scene and saves it (a plan without cameras keeps the earlier ones and says why).
 - ``evaluate --cameras FILE [--out DIR]``: coverage of a plan.json or JSON list of poses.
 - ``import-cell CELL.toml --save FILE.blend``: the cell as a ready Blender scene.
 - ``render --out IMAGE.png [--view importance|coverage] [--resolution 960x540] [--camera NAME]``:
@@ -20,8 +22,12 @@ import traceback
 
 import bpy
 
+from ..core import pipeline
+from ..core.errors import Cancelled, CellError
+from ..core.export import read_camera_file, write_outputs
+from ..core.planner import builtin_optimizers
+from ..core.workcell import VISIBILITY_METHODS, validate_workcell
 from . import compute, extract, render, scene_build
-from ._core import core
 
 _HANDLE = None
 
@@ -32,7 +38,9 @@ def _parser():
     p = sub.add_parser("plan", help="plan cameras for the loaded .blend")
     p.add_argument("--max-cameras", type=int)
     p.add_argument("--target-coverage", type=float)
-    p.add_argument("--visibility", choices=core("workcell").VISIBILITY_METHODS)
+    p.add_argument("--visibility", choices=VISIBILITY_METHODS)
+    p.add_argument("--optimizer", choices=sorted(builtin_optimizers()),
+                   help="how cameras are chosen (default: the scene's CamPlace setting)")
     p.add_argument("--out", required=True)
     p.add_argument("--save", help="also save the .blend with the planned cameras here")
     p = sub.add_parser("evaluate", help="coverage of given cameras in the loaded .blend")
@@ -50,7 +58,6 @@ def _parser():
 
 
 def _loaded_cell(context):
-    CellError = core("errors").CellError
     if not bpy.data.filepath:
         raise CellError("no .blend file is loaded (did it fail to open?); run `blender -b CELL.blend --command camplace ...`")
     if extract.workspace_object(context.scene) is None:
@@ -67,30 +74,31 @@ def _print_cameras(result):
 
 
 def cmd_plan(args, context):
-    export = core("export")
     cell = _loaded_cell(context)
     overrides = {k: v for k, v in (("max_cameras", args.max_cameras), ("target_coverage", args.target_coverage),
                                    ("visibility", args.visibility)) if v is not None}
     if overrides:
-        cell = core("workcell").validate_workcell(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, **overrides)))
-    prepared, imp, result = compute.run_plan(cell)
-    export.write_outputs(args.out, {"plan.json": export.plan_document(cell, result),
-                                    "importance.npz": export.importance_arrays(cell, prepared.occupancy, imp)})
-    _print_cameras(result)
+        cell = validate_workcell(dataclasses.replace(cell, planner=dataclasses.replace(cell.planner, **overrides)))
+    run = compute.plan(cell, args.optimizer or context.scene.camplace.optimizer)
+    write_outputs(args.out, pipeline.plan_files(run))
+    _print_cameras(run.plan)
     if args.save:
-        scene_build.write_plan(context.scene, cell, result)
+        if run.plan.cameras:
+            scene_build.write_plan(context.scene, cell, run.plan)
+        else:
+            print(f"camplace: warning: {scene_build.no_camera_reason(run.plan)}; the scene's earlier result is kept",
+                  file=sys.stderr)
         bpy.ops.wm.save_as_mainfile(filepath=args.save, copy=True)
     return 0
 
 
 def cmd_evaluate(args, context):
-    export = core("export")
     cell = _loaded_cell(context)
-    poses, names = export.read_camera_file(args.cameras)
-    _, result = compute.run_evaluate(cell, poses, names)
+    poses, names = read_camera_file(args.cameras)
+    run = compute.evaluate(cell, poses, names)
     if args.out:
-        export.write_outputs(args.out, {"evaluation.json": export.plan_document(cell, result, kind="evaluation")})
-    _print_cameras(result)
+        write_outputs(args.out, pipeline.evaluation_files(run))
+    _print_cameras(run.plan)
     return 0
 
 
@@ -117,7 +125,6 @@ def cmd_render(args, context):
 
 def main(argv, context=None) -> int:
     context = context or bpy.context
-    CellError, Cancelled = core("errors").CellError, core("errors").Cancelled
     try:
         args = _parser().parse_args(list(argv))
     except SystemExit as exc:   # --help, or argparse's own usage error

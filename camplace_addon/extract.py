@@ -1,14 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Scene → :class:`core.workcell.Workcell` (main thread only: it needs ``bpy``).
 
-Objects take part through their custom property ``camplace_role``:
+Objects take part through their role ``obj.camplace.role`` (:data:`.props.ROLES`):
 
-- ``workspace``    its world bounding box is the voxel grid (voxels of ``scene.camplace.voxel_size``)
-- ``hazard``       a mesh that moves through the cycle (also: every mesh below an object of role ``robot``)
-- ``static``       an obstacle that does not move (sampled at the current frame)
-- ``mount``        world bounding box where cameras may go (``camplace_spacing`` overrides the spacing)
-- ``access_plane`` a plane: point = location, normal = local +Z in world (``camplace_l_max`` overrides l_max)
-- ``worker_zone``  world bounding box (an empty: its location) where the worker stands (``camplace_l_max``)
+- ``WORKSPACE``    its world bounding box is the voxel grid (voxels of ``scene.camplace.voxel_size``)
+- ``HAZARD``       a mesh that moves through the cycle (also: every mesh below an object of role ``ROBOT``)
+- ``STATIC``       an obstacle that does not move (sampled at the current frame)
+- ``MOUNT_VOLUME`` world bounding box where cameras may go (``obj.camplace.spacing`` > 0 overrides the spacing)
+- ``ACCESS_PLANE`` a plane: point = location, normal = local +Z in world (``obj.camplace.l_max`` > 0 overrides l_max)
+- ``WORKER_ZONE``  world bounding box (an empty: its location) where the worker stands (``obj.camplace.l_max``)
+
+An object still carrying the old free-text custom property ``camplace_role`` (a file or script of
+an older version not migrated yet, see :func:`.props.migrate_legacy`) is read through it; a text
+that is no role is refused with the object's name.
 
 An object's ``camplace_name`` custom property, when present, is its name in the cell (import-cell
 sets it to the cell file's name); otherwise the object's name is used.
@@ -34,14 +38,30 @@ import numpy as np
 import bpy
 from mathutils import Vector
 
-from ._core import core
+from ..core import camera as core_camera
+from ..core import workcell as wc
+from ..core.errors import CellError
+from ..core.grid import Grid
+from ..core.importance import builtin_registry
+from .props import LEGACY_ROLE, LEGACY_ROLES
 
-ROLE = "camplace_role"
 ROUND = 6   # decimals (m) for box bounds, plane points and normals
 
 
 def role(obj) -> str:
-    return str(obj.get(ROLE, ""))
+    """The object's role identifier (``"NONE"`` when it has none)."""
+    r = obj.camplace.role
+    if r == "NONE" and LEGACY_ROLE in obj.keys():
+        return LEGACY_ROLES.get(str(obj[LEGACY_ROLE]), "NONE")
+    return r
+
+
+def check_legacy_roles(scene) -> None:
+    """CellError naming the first object whose old ``camplace_role`` text is no role (a typo)."""
+    for obj in scene.objects:
+        if obj.camplace.role == "NONE" and LEGACY_ROLE in obj.keys() and str(obj[LEGACY_ROLE]) not in LEGACY_ROLES:
+            raise CellError(f"object {obj.name!r}: custom property {LEGACY_ROLE} = {str(obj[LEGACY_ROLE])!r} is not a "
+                            f"CamPlace role (one of {', '.join(sorted(LEGACY_ROLES))}); set its role in the CamPlace tab")
 
 
 def cell_name(obj) -> str:
@@ -65,18 +85,18 @@ def _objects(scene, wanted: str):
 
 
 def hazard_objects(scene):
-    """Meshes of role ``hazard`` and meshes below a ``robot`` object (without a role of their own)."""
+    """Meshes of role ``HAZARD`` and meshes below a ``ROBOT`` object (without a role of their own)."""
     out = []
     for obj in scene.objects:
         if obj.type != "MESH":
             continue
         r = role(obj)
-        if r == "hazard":
+        if r == "HAZARD":
             out.append(obj)
-        elif not r:
+        elif r == "NONE":
             parent = obj.parent
             while parent is not None:
-                if role(parent) == "robot":
+                if role(parent) == "ROBOT":
                     out.append(obj)
                     break
                 parent = parent.parent
@@ -113,7 +133,7 @@ def cycle_frames(scene):
     n_frames = last - first + 1
     fps = scene.render.fps / scene.render.fps_base
     frames = first + np.arange(s.steps) * (n_frames / s.steps)
-    t0 = float(scene.get("camplace_time_offset", 0.0))
+    t0 = float(s.time_offset)
     times = t0 + (frames - first) / fps
     return frames, times, n_frames / fps
 
@@ -129,7 +149,7 @@ def _r(value) -> float:
 
 
 def camera_model_from(settings):
-    camera = core("camera")
+    camera = core_camera
     if settings.camera_preset == "custom":
         return camera.camera_model("custom", hfov_deg=_r(math.degrees(settings.hfov)),
                                    vfov_deg=_r(math.degrees(settings.vfov)), width=settings.width, height=settings.height,
@@ -140,31 +160,30 @@ def camera_model_from(settings):
 def importance_params_from(settings):
     import json
 
-    workcell, errors = core("workcell"), core("errors")
-    registry = core("importance").builtin_registry()
+    registry = builtin_registry()
     extra = []
     for f in settings.functions:
         if f.name not in registry:
-            raise errors.CellError(f"classification function {f.name!r} is not registered; known: {sorted(registry)}")
+            raise CellError(f"classification function {f.name!r} is not registered; known: {sorted(registry)}")
         try:
             params = json.loads(f.params or "{}")
         except json.JSONDecodeError as exc:
-            raise errors.CellError(f"classification function {f.name!r}: parameters are not a JSON object ({exc})") from None
+            raise CellError(f"classification function {f.name!r}: parameters are not a JSON object ({exc})") from None
         if not isinstance(params, dict):
-            raise errors.CellError(f"classification function {f.name!r}: parameters must be a JSON object like {{\"l_max\": 0.3}}")
-        extra.append(workcell.ClassificationTerm(f.name, _r(f.weight), tuple(sorted(params.items()))))
-    return workcell.ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v), tuple(extra))
+            raise CellError(f"classification function {f.name!r}: parameters must be a JSON object like {{\"l_max\": 0.3}}")
+        extra.append(wc.ClassificationTerm(f.name, _r(f.weight), tuple(sorted(params.items()))))
+    return wc.ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v), tuple(extra))
 
 
 def planner_settings_from(settings):
-    return core("workcell").PlannerSettings(
+    return wc.PlannerSettings(
         max_cameras=settings.max_cameras, target_coverage=_r(settings.target_coverage), visibility=settings.visibility,
         candidate_spacing=_r(settings.candidate_spacing), memory_limit_gb=settings.memory_limit_gb,
         threads=settings.threads)
 
 
 def workspace_object(scene):
-    found = _objects(scene, "workspace")
+    found = _objects(scene, "WORKSPACE")
     return found[0] if found else None
 
 
@@ -173,18 +192,17 @@ def extract_workcell(context, scene=None):
 
     The scene's current frame is restored afterwards, whatever happens.
     """
-    wc = core("workcell")
-    CellError = core("errors").CellError
     scene = scene or context.scene
     s = scene.camplace
-    spaces = _objects(scene, "workspace")
+    check_legacy_roles(scene)
+    spaces = _objects(scene, "WORKSPACE")
     if not spaces:
         raise CellError("the scene has no CamPlace workspace; add one (CamPlace ▸ Add Workspace) or set an object's "
-                        "custom property camplace_role = \"workspace\"")
+                        "CamPlace Role to Workspace")
     if len(spaces) > 1:
         raise CellError(f"the scene has {len(spaces)} workspace objects ({', '.join(o.name for o in spaces)}); keep one")
     lo, hi = world_bounds(spaces[0])
-    grid = core("grid").Grid.from_bounds(lo, hi, _r(s.voxel_size))
+    grid = Grid.from_bounds(lo, hi, _r(s.voxel_size))
 
     hazard_objs = hazard_objects(scene)
     if not hazard_objs:
@@ -215,29 +233,29 @@ def extract_workcell(context, scene=None):
         if len(faces[obj.name]) == 0:
             raise CellError(f"hazard {obj.name!r} has no faces; mark a mesh with faces as hazard")
         hazards.append(wc.HazardBody(cell_name(obj), np.stack(per_obj[obj.name]), faces[obj.name]))
-    for obj in _objects(scene, "static"):
+    for obj in _objects(scene, "STATIC"):
         if obj.type == "MESH":
             v, tri = _mesh_arrays(obj, dg)
             if len(tri):
                 static.append(wc.TriMesh(cell_name(obj), v, tri))
     mounts = []
-    for obj in _objects(scene, "mount"):
+    for obj in _objects(scene, "MOUNT_VOLUME"):
         mlo, mhi = world_bounds(obj)
-        mounts.append(wc.MountVolume(cell_name(obj), mlo, mhi, _r(obj.get("camplace_spacing", s.candidate_spacing))))
+        mounts.append(wc.MountVolume(cell_name(obj), mlo, mhi, _r(obj.camplace.spacing or s.candidate_spacing)))
     planes = []
-    for obj in _objects(scene, "access_plane"):
+    for obj in _objects(scene, "ACCESS_PLANE"):
         mw = obj.matrix_world
         normal = np.array(mw.to_3x3() @ Vector((0.0, 0.0, 1.0)), float)
         normal = normal / max(np.linalg.norm(normal), 1e-300)
         planes.append(wc.AccessPlane(cell_name(obj), tuple(float(v) for v in np.round(np.array(mw.translation, float), ROUND)),
                                      tuple(float(v) + 0.0 for v in np.round(normal, ROUND)),
-                                     _r(obj.get("camplace_l_max", s.access_l_max))))
+                                     _r(obj.camplace.l_max or s.access_l_max)))
     zones = []
-    for obj in _objects(scene, "worker_zone"):
+    for obj in _objects(scene, "WORKER_ZONE"):
         zlo, zhi = world_bounds(obj)
-        zones.append(wc.WorkerZone(cell_name(obj), zlo, zhi, _r(obj.get("camplace_l_max", s.access_l_max))))
+        zones.append(wc.WorkerZone(cell_name(obj), zlo, zhi, _r(obj.camplace.l_max or s.access_l_max)))
     source = f"blender:{bpy.data.filepath}" if bpy.data.filepath else "blender:<unsaved>"
-    name = scene.get("camplace_cell_name") or (bpy.path.display_name_from_filepath(bpy.data.filepath)
+    name = s.cell_name or (bpy.path.display_name_from_filepath(bpy.data.filepath)
                                               if bpy.data.filepath else scene.name)
     cell = wc.Workcell(name=str(name), grid=grid, times=np.asarray(times, float), period=float(period),
                        hazards=tuple(hazards), static=tuple(static), mount_volumes=tuple(mounts),

@@ -26,6 +26,15 @@ class CAMPLACE_PT_main(_Panel, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("camplace.mark_hazard")
         row.operator("camplace.mark_static")
+        obj = context.active_object
+        if obj is not None:
+            box = layout.box()
+            box.label(text=obj.name, icon="OBJECT_DATA")
+            box.prop(obj.camplace, "role", text="Role")
+            if obj.camplace.role == "MOUNT_VOLUME":
+                box.prop(obj.camplace, "spacing")
+            elif obj.camplace.role in ("ACCESS_PLANE", "WORKER_ZONE"):
+                box.prop(obj.camplace, "l_max")
 
 
 class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
@@ -65,6 +74,7 @@ class CAMPLACE_PT_results(_Panel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         s = context.scene.camplace
+        layout.prop(s, "optimizer")
         col = layout.column(align=True)
         col.operator("camplace.compute_importance", icon="LIGHTPROBE_VOLUME")
         col.operator("camplace.plan", icon="VIEW_CAMERA")

@@ -1,15 +1,58 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Scene settings of CamPlace, stored in the .blend file as ``scene.camplace``.
+"""CamPlace's settings, stored in the .blend file: ``scene.camplace`` (every setting of a scene)
+and ``object.camplace`` (an object's role in the cell and its per-object overrides).
 
 Angles use ``subtype='ANGLE'``: Blender shows degrees but stores radians; :mod:`.extract`
 converts to the core's degrees.
+
+Files saved before these groups existed carried the role as the free-text custom property
+``camplace_role`` (and ``camplace_spacing`` / ``camplace_l_max`` on objects,
+``camplace_time_offset`` / ``camplace_cell_name`` on the scene): :func:`migrate_legacy` moves
+them into the groups once, when such a file is loaded; a role text that is no CamPlace role is
+left in place and named in the console, and extraction refuses it with the object's name.
 """
 
 import math
 
 import bpy
+from bpy.app.handlers import persistent
 from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
+
+from ..core.planner import builtin_optimizers
+
+# (identifier, label, description); NONE: the object takes no part (hazards may still be found
+# through a parent of role ROBOT).
+ROLES = (
+    ("NONE", "None", "Not part of the cell (a mesh below a Robot object is still a hazard)"),
+    ("WORKSPACE", "Workspace", "Its world bounding box is the voxel grid (one per scene)"),
+    ("HAZARD", "Hazard", "A mesh that moves through the work cycle (the robot, its tool, the workpiece)"),
+    ("STATIC", "Static Obstacle", "A mesh that does not move; blocks the cameras' view"),
+    ("MOUNT_VOLUME", "Mount Volume", "Its world bounding box holds the candidate camera positions"),
+    ("ACCESS_PLANE", "Access Plane", "Where the worker enters: point = location, normal = local +Z"),
+    ("WORKER_ZONE", "Worker Zone", "World bounding box where the worker often stands (an empty: its location)"),
+    ("ROBOT", "Robot", "Root of an imported URDF robot: its link meshes are hazards"),
+    ("RESULT_CAMERA", "Result Camera", "A camera CamPlace planned (replaced by the next plan)"),
+    ("IMPORTANCE", "Importance Voxels", "CamPlace's importance display of one cycle step (replaced when recomputed)"),
+)
+ROLE_IDS = tuple(r[0] for r in ROLES)
+
+# The free-text values of the old custom property ``camplace_role``.
+LEGACY_ROLES = {"workspace": "WORKSPACE", "hazard": "HAZARD", "static": "STATIC", "mount": "MOUNT_VOLUME",
+                "access_plane": "ACCESS_PLANE", "worker_zone": "WORKER_ZONE", "robot": "ROBOT",
+                "result_camera": "RESULT_CAMERA", "importance": "IMPORTANCE"}
+LEGACY_ROLE = "camplace_role"
+
+
+def _optimizer_items():
+    items = []
+    for name, opt in builtin_optimizers().items():
+        doc = (type(opt).__doc__ or name).strip().splitlines()[0]
+        items.append((name, name, doc))
+    return tuple(items)
+
+
+OPTIMIZERS = _optimizer_items()
 
 CAMERA_PRESETS = (
     ("d435-depth", "D435 Depth", "Intel RealSense D435 depth stream: 87° × 58°, 640 × 480, 0.105–10 m"),
@@ -66,7 +109,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     w_d: FloatProperty(name="w_d", description="Weight of the position classification", default=1.0, min=0.0)
     w_v: FloatProperty(name="w_v", description="Weight of the velocity classification", default=1.0, min=0.0)
     access_l_max: _length("Access l_max", "Default reach of access planes and worker zones (weight 0 beyond); an "
-                          "object's custom property 'camplace_l_max' overrides it", 1.5, min=1e-4)
+                          "object's own l_max (CamPlace tab) overrides it", 1.5, min=1e-4)
     camera_preset: EnumProperty(name="Camera", items=CAMERA_PRESETS, default="d435-depth")
     hfov: FloatProperty(name="Horizontal FOV", subtype="ANGLE", default=math.radians(87.0),
                         min=math.radians(1.0), max=math.radians(179.0))
@@ -77,7 +120,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     near: _length("Near", "Minimum measured depth", 0.105, min=0.0)
     far: _length("Far", "Maximum measured depth", 10.0, min=1e-3)
     candidate_spacing: _length("Candidate Spacing", "Default spacing of candidate positions in mount volumes (an "
-                               "object's custom property 'camplace_spacing' overrides it)", 0.05, min=1e-3)
+                               "object's own spacing (CamPlace tab) overrides it)", 0.05, min=1e-3)
     max_cameras: IntProperty(name="Max Cameras", description="Largest number of cameras the planner may place",
                              default=3, min=1, soft_max=16, max=64)
     target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
@@ -91,6 +134,11 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
         ("embree", "Embree", "Fast sight-line table against the real meshes (default)"),
         ("voxel", "Voxel", "Fast sight-line table against obstacle voxels, the paper's obstacle model"),
         ("paper", "Paper", "Per-pixel traversal of the paper (slow reference)")), default="embree")
+    optimizer: EnumProperty(name="Optimizer", items=OPTIMIZERS, default=OPTIMIZERS[0][0],
+                            description="How the planner chooses cameras among the candidates")
+    time_offset: FloatProperty(name="Time Offset", description="Time (s) of the cycle's first frame (import-cell "
+                               "sets it to the cell's first sample time)", default=0.0, unit="TIME_ABSOLUTE")
+    cell_name: StringProperty(name="Cell Name", description="Name of the cell in result files (empty: the .blend's name)")
     results: CollectionProperty(type=CamPlaceResult)
     coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan or evaluation",
                             subtype="FACTOR", default=0.0)
@@ -98,12 +146,70 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
     waypoints: CollectionProperty(type=CamPlaceWaypoint)
 
 
-CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceFunction, CamPlaceSettings)
+class CamPlaceObjectSettings(bpy.types.PropertyGroup):
+    """An object's part in the cell (``obj.camplace``)."""
+
+    role: EnumProperty(name="CamPlace Role", items=ROLES, default="NONE",
+                       description="What this object is in the CamPlace cell")
+    spacing: _length("Spacing", "Mount volume: spacing of its candidate positions (0: the scene's Candidate Spacing)",
+                     0.0, min=0.0)
+    l_max: _length("l_max", "Access plane / worker zone: reach of its weight (0: the scene's Access l_max)", 0.0, min=0.0)
+
+
+CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceFunction, CamPlaceSettings,
+           CamPlaceObjectSettings)
+
+
+def set_role(obj, role: str) -> None:
+    """Give ``obj`` a role (an identifier of :data:`ROLES`), dropping an old free-text one."""
+    obj.camplace.role = role
+    if LEGACY_ROLE in obj.keys():
+        del obj[LEGACY_ROLE]
+
+
+def migrate_legacy(data=None) -> list:
+    """Move the custom properties of files saved by older CamPlace versions into the property
+    groups; returns "object 'X': camplace_role = 'y'" for each role text that is no role (kept)."""
+    data = data or bpy.data
+    unknown = []
+    for obj in data.objects:
+        keys = obj.keys()
+        if LEGACY_ROLE in keys:
+            text = str(obj[LEGACY_ROLE])
+            if text in LEGACY_ROLES:
+                set_role(obj, LEGACY_ROLES[text])
+            else:
+                unknown.append(f"object {obj.name!r}: {LEGACY_ROLE} = {text!r}")
+        for old, new in (("camplace_spacing", "spacing"), ("camplace_l_max", "l_max")):
+            if old in keys:
+                setattr(obj.camplace, new, float(obj[old]))
+                del obj[old]
+    for scene in data.scenes:
+        keys = scene.keys()
+        if "camplace_time_offset" in keys:
+            scene.camplace.time_offset = float(scene["camplace_time_offset"])
+            del scene["camplace_time_offset"]
+        if "camplace_cell_name" in keys:
+            scene.camplace.cell_name = str(scene["camplace_cell_name"])
+            del scene["camplace_cell_name"]
+    return unknown
+
+
+@persistent
+def _migrate_on_load(*_args):
+    for problem in migrate_legacy():
+        print(f"CamPlace: {problem} is not a CamPlace role ({', '.join(sorted(LEGACY_ROLES))}); "
+              "set the object's role in the CamPlace tab")
 
 
 def register_extra() -> None:
     bpy.types.Scene.camplace = PointerProperty(type=CamPlaceSettings)
+    bpy.types.Object.camplace = PointerProperty(type=CamPlaceObjectSettings)
+    bpy.app.handlers.load_post.append(_migrate_on_load)
 
 
 def unregister_extra() -> None:
+    if _migrate_on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_migrate_on_load)
+    del bpy.types.Object.camplace
     del bpy.types.Scene.camplace

@@ -1,36 +1,49 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Headless presentation images: the workspace's importance or coverage at the current frame.
+"""Presentation images: the workspace's importance or coverage at the current frame.
 
-``render_image(context, path, view, resolution, camera_name)`` renders with Workbench (Cycles
-CPU, 8 samples, if Workbench fails) from a temporary camera framing the workspace box (or the
-camera object ``camera_name``).  Shown: voxels (importance: the existing "CamPlace Importance"
-objects, else a temporary one for the current step computed by the core; coverage: a temporary
-object, green = seen, red = unseen by the "CamPlace Results" cameras at the current frame's step,
-from ``core.planner.evaluate``'s ``seen``), each result camera as a small blue pyramid, and the
-scene's meshes.  Helpers (workspace, mount, access, zone) are hidden from the render meanwhile.
-Every temporary datablock is removed and the render settings, active camera and frame restored,
-also on errors.
+Three parts, so the operator can compute in a worker thread and render on the main thread
+(Blender renders there only): :func:`setup_render` (main thread: checks the inputs, extracts the
+cell, binds the computation), the bound ``compute(progress)`` (any thread: the voxels to show,
+through :mod:`.compute` and the pipeline) and :func:`render_setup` (main thread: temporary
+objects, the render, and the restore). :func:`render_image` runs the three in a row (the
+command line).
+
+Rendered with Workbench (Cycles CPU, 8 samples, if Workbench fails) from a temporary camera
+framing the workspace box (or the camera object ``camera_name``).  Shown: voxels (importance: the
+existing "CamPlace Importance" objects, else a temporary one for the current step; coverage: a
+temporary object, green = seen, red = unseen by the "CamPlace Results" cameras at the current
+frame's step, from the evaluation's ``seen``), each result camera as a small blue pyramid, and
+the scene's meshes.  Helpers (workspace, mount, access, zone) are hidden from the render
+meanwhile.  Every temporary datablock is removed and the render settings, active camera and
+frame restored, also on errors.  An existing file that is not a PNG is never written over.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+from dataclasses import dataclass
 
 import numpy as np
 
 import bpy
+from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper
 from mathutils import Vector
 
+from ..core.camera import pose_from_quaternion
+from ..core.errors import CellError
 from . import compute, extract, scene_build
-from ._core import core
+from .ops import _message, _Threaded
 
-HELPER_ROLES = ("workspace", "mount", "access_plane", "worker_zone")
+HELPER_ROLES = ("WORKSPACE", "MOUNT_VOLUME", "ACCESS_PLANE", "WORKER_ZONE")
 _RENDER_ATTRS = ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
                  "pixel_aspect_y", "filepath", "film_transparent", "use_file_extension")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def parse_resolution(text: str):
-    CellError = core("errors").CellError
     try:
         w, h = (int(v) for v in str(text).lower().split("x"))
     except ValueError:
@@ -80,36 +93,79 @@ def _pyramids(scene, cams, size):
     return _coloured_object(scene, "CamPlace Render Cameras", mesh)
 
 
-def _voxels(context, scene, view):
-    """Temporary voxel object(s) for the view, or [] when existing importance objects are shown."""
+def check_output(path) -> str:
+    """The absolute image path; CellError when it is a folder, its folder is missing, or it is an
+    existing file that is not a PNG (a .blend, say): that is never written over."""
+    path = os.path.abspath(str(path))
+    if os.path.isdir(path):
+        raise CellError(f"{path} is a folder; give a .png file name")
+    if not os.path.isdir(os.path.dirname(path)):
+        raise CellError(f"{path}: the folder {os.path.dirname(path)} does not exist")
+    if os.path.exists(path):
+        with open(path, "rb") as fh:
+            if fh.read(len(PNG_SIGNATURE)) != PNG_SIGNATURE:
+                raise CellError(f"{path} exists and is not a PNG image; refusing to write over it — choose a new .png name")
+    return path
+
+
+def default_image_path(view: str) -> str:
+    """A new ``<blend name>_<view>.png`` beside the .blend (``untitled_<view>.png`` when unsaved),
+    numbered ``_2``, ``_3``… when that name is taken."""
+    blend = bpy.data.filepath
+    folder, stem = (os.path.dirname(blend), os.path.splitext(os.path.basename(blend))[0]) if blend else ("", "untitled")
+    base = os.path.join(folder, f"{stem}_{view}")
+    path, k = base + ".png", 2
+    while os.path.exists(path):
+        path, k = f"{base}_{k}.png", k + 1
+    return path
+
+
+@dataclass(frozen=True)
+class RenderSetup:
+    """What a render needs, gathered on the main thread; ``compute(progress)`` (None: nothing to
+    compute, the existing importance objects are shown) gives (flat voxel indices, colour values)."""
+
+    path: str
+    view: str
+    resolution: tuple
+    camera_name: str | None
+    voxel_centres: object       # grid.centers_of
+    voxel_size: float
+    compute: object
+
+
+def _coverage_colours(cell, poses, names, step, progress):
+    vox, seen = compute.coverage_voxels(cell, poses, names, step, progress)
+    return vox, np.where(seen, 0.5, 1.0)   # green seen, red unseen
+
+
+def setup_render(context, path, view="importance", resolution=(960, 540), camera_name=None) -> RenderSetup:
+    """Check the inputs and bind the computation of a render (main thread; the scene is not changed)."""
+    if view not in ("importance", "coverage"):
+        raise CellError(f"view {view!r}: use 'importance' or 'coverage'")
+    scene = context.scene
+    if extract.workspace_object(scene) is None:
+        raise CellError("the scene has no CamPlace workspace; add one (CamPlace ▸ Add Workspace)")
+    if camera_name and (camera_name not in bpy.data.objects or bpy.data.objects[camera_name].type != "CAMERA"):
+        raise CellError(f"--camera {camera_name!r}: no camera object of that name in the scene")
+    path = check_output(path)
     cell = extract.extract_workcell(context)
-    t = _step_of_frame(scene)
-    size = cell.grid.voxel_size * 0.9
+    step = _step_of_frame(scene)
+    fn = None
     if view == "importance":
         coll = bpy.data.collections.get(scene_build.IMPORTANCE)
-        if coll is not None and any(o.get("camplace_role") == scene_build.IMPORTANCE_ROLE for o in coll.objects):
-            return []
-        imp = core("planner").importance_for(compute.prepared_for(cell))
-        k = imp.importance
-        flat = np.flatnonzero(k[t].reshape(-1) > 0)
-        mesh = scene_build._voxel_cubes("CamPlace Render Voxels", cell.grid.centers_of(flat), size,
-                                        scene_build.importance_shade(k[t].reshape(-1)[flat], float(k.max())))
-        return [_coloured_object(scene, "CamPlace Render Voxels", mesh)]
-    cams = _result_cameras()
-    if not cams:
-        raise core("errors").CellError("coverage view: no cameras in \"CamPlace Results\"; plan first")
-    poses = [core("camera").pose_from_quaternion(tuple(o.matrix_world.translation),
-                                                 tuple(o.matrix_world.to_quaternion())) for o in cams]
-    prepared, result = compute.run_evaluate(cell, poses, [o.name for o in cams])
-    support = prepared.support
-    sl = support.step_slice(t)
-    vox, seen = support.voxels[sl], result.seen[sl]
-    weights = support.gather(core("planner").importance_for(prepared).importance)[sl]
-    keep = weights > 0   # voxels that matter at this step
-    vox, seen = vox[keep], seen[keep]
-    mesh = scene_build._voxel_cubes("CamPlace Render Voxels", cell.grid.centers_of(vox), size,
-                                    np.where(seen, 0.5, 1.0))   # green seen, red unseen
-    return [_coloured_object(scene, "CamPlace Render Voxels", mesh)]
+        shown = coll is not None and any(extract.role(o) == scene_build.IMPORTANCE_ROLE for o in coll.objects)
+        if not shown:
+            fn = functools.partial(compute.importance_voxels, cell, step)
+    else:
+        cams = _result_cameras()
+        if not cams:
+            raise CellError("coverage view: no cameras in \"CamPlace Results\"; plan first")
+        poses = [pose_from_quaternion(tuple(o.matrix_world.translation), tuple(o.matrix_world.to_quaternion()))
+                 for o in cams]
+        fn = functools.partial(_coverage_colours, cell, poses, [o.name for o in cams], step)
+    return RenderSetup(path, view, tuple(resolution), camera_name or None, cell.grid.centers_of,
+                       cell.grid.voxel_size * 0.9, fn)
 
 
 def _framing_camera(scene, lo, hi, aspect):
@@ -143,16 +199,15 @@ def _render(scene, engine):
 
 
 def render_image(context, path, view="importance", resolution=(960, 540), camera_name=None):
-    """Render ``view`` ('importance' | 'coverage') to the PNG ``path``; the scene is left as it was."""
-    CellError = core("errors").CellError
-    if view not in ("importance", "coverage"):
-        raise CellError(f"view {view!r}: use 'importance' or 'coverage'")
+    """Render ``view`` ('importance' | 'coverage') to the PNG ``path`` synchronously; the scene is left as it was."""
+    setup = setup_render(context, path, view, resolution, camera_name)
+    return render_setup(context, setup, setup.compute(None) if setup.compute else None)
+
+
+def render_setup(context, setup: RenderSetup, voxels):
+    """Render a prepared setup with its computed ``voxels`` (main thread); everything is restored."""
     scene = context.scene
     ws = extract.workspace_object(scene)
-    if ws is None:
-        raise CellError("the scene has no CamPlace workspace; add one (CamPlace ▸ Add Workspace)")
-    if camera_name and (camera_name not in bpy.data.objects or bpy.data.objects[camera_name].type != "CAMERA"):
-        raise CellError(f"--camera {camera_name!r}: no camera object of that name in the scene")
     before = {kind: set(getattr(bpy.data, kind).keys()) for kind in ("objects", "meshes", "cameras", "materials")}
     r = scene.render
     saved = {a: getattr(r, a) for a in _RENDER_ATTRS}
@@ -162,8 +217,13 @@ def render_image(context, path, view="importance", resolution=(960, 540), camera
     saved_cycles = (scene.cycles.device, scene.cycles.samples) if hasattr(scene, "cycles") else None
     saved_camera, frame = scene.camera, (scene.frame_current, scene.frame_subframe)
     hidden = [o for o in scene.objects if extract.role(o) in HELPER_ROLES and not o.hide_render]
+    resolution = setup.resolution
     try:
-        temp = _voxels(context, scene, view)
+        temp = []
+        if voxels is not None:
+            flat, values = voxels
+            mesh = scene_build._voxel_cubes("CamPlace Render Voxels", setup.voxel_centres(flat), setup.voxel_size, values)
+            temp.append(_coloured_object(scene, "CamPlace Render Voxels", mesh))
         cams = _result_cameras()
         if cams:
             temp.append(_pyramids(scene, cams, 0.04 * float(np.linalg.norm(np.subtract(*extract.world_bounds(ws))))))
@@ -173,8 +233,8 @@ def render_image(context, path, view="importance", resolution=(960, 540), camera
         r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y = 100, 1.0, 1.0
         r.film_transparent, r.use_file_extension = False, False
         r.image_settings.file_format, r.image_settings.color_mode = "PNG", "RGB"
-        r.filepath = str(path)
-        scene.camera = bpy.data.objects[camera_name] if camera_name else \
+        r.filepath = setup.path
+        scene.camera = bpy.data.objects[setup.camera_name] if setup.camera_name else \
             _framing_camera(scene, *extract.world_bounds(ws), resolution[0] / resolution[1])
         scene.frame_set(frame[0], subframe=frame[1])
         try:
@@ -196,38 +256,50 @@ def render_image(context, path, view="importance", resolution=(960, 540), camera
             for name in set(coll.keys()) - before[kind]:
                 coll.remove(coll[name])
         scene.frame_set(frame[0], subframe=frame[1])
-    return str(path)
+    return setup.path
 
 
-class CAMPLACE_OT_render(bpy.types.Operator):
-    """Render a presentation image (importance or coverage voxels and the result cameras) to a PNG"""
+class CAMPLACE_OT_render(_Threaded, bpy.types.Operator, ExportHelper):
+    """Render a presentation image (importance or coverage voxels and the result cameras) to a PNG (Esc cancels
+    the computation)"""
     bl_idname = "camplace.render"
     bl_label = "Render Image"
+    # No UNDO: the scene is left exactly as it was (temporary objects are removed, settings restored).
     bl_options = {"REGISTER"}
 
-    filepath: bpy.props.StringProperty(name="File", subtype="FILE_PATH", default="//camplace.png")
-    filter_glob: bpy.props.StringProperty(default="*.png", options={"HIDDEN"})
-    view: bpy.props.EnumProperty(name="View", items=(
+    filename_ext = ".png"
+    check_extension = True
+    filter_glob: StringProperty(default="*.png", options={"HIDDEN"})
+    view: EnumProperty(name="View", items=(
         ("importance", "Importance", "Importance voxels of the current step"),
         ("coverage", "Coverage", "Voxels seen (green) / unseen (red) by the CamPlace Results cameras")))
-    width: bpy.props.IntProperty(name="Width", default=960, min=4, max=8192)
-    height: bpy.props.IntProperty(name="Height", default=540, min=4, max=8192)
-    camera: bpy.props.StringProperty(name="Camera", description="Render from this camera (empty: frame the workspace)")
+    width: IntProperty(name="Width", default=960, min=4, max=8192)
+    height: IntProperty(name="Height", default=540, min=4, max=8192)
+    camera: StringProperty(name="Camera", description="Render from this camera (empty: frame the workspace)")
 
     def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = default_image_path(self.view)
+        # The file browser calls execute, which then runs the computation modal (Esc cancels).
+        self._modal_after_browser = True
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
-    def execute(self, context):
-        from .ops import _message
-        path = bpy.path.abspath(self.filepath)
-        try:
-            render_image(context, path, self.view, (self.width, self.height), self.camera or None)
-        except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
-            return {"CANCELLED"}
-        self.report({"INFO"}, f"CamPlace: {self.view} image written to {path}")
-        return {"FINISHED"}
+    def bind(self, context):
+        if not self.filepath:
+            raise CellError("no output file given; choose a .png file name")
+        path = bpy.path.ensure_ext(bpy.path.abspath(self.filepath), self.filename_ext)
+        setup = setup_render(context, path, self.view, (self.width, self.height), self.camera or None)
+        return functools.partial(_compute_setup, setup)
+
+    def write(self, context, result):
+        setup, voxels = result
+        path = render_setup(context, setup, voxels)
+        self.report({"INFO"}, f"CamPlace: {setup.view} image written to {path}")
+
+
+def _compute_setup(setup, progress):
+    return setup, setup.compute(progress) if setup.compute else None
 
 
 CLASSES = (CAMPLACE_OT_render,)

@@ -3,11 +3,11 @@
 
 Layout (chosen over a parented chain, which cannot express joints without constraints):
 
-- a root empty ``CamPlace Robot <name>`` (``camplace_role = "robot"``, ``camplace_urdf`` = the
+- a root empty ``CamPlace Robot <name>`` (role ``ROBOT``, custom property ``camplace_urdf`` = the
   file): its world matrix is the robot's base pose; one float custom property per actuated
   joint, in **degrees**, with the URDF limits as soft/hard min/max (continuous joints ±360°);
 - one top-level mesh object per link with geometry, ``CamPlace <name> <link>``
-  (``camplace_role = "hazard"``, ``camplace_link``, ``camplace_robot``), whose world matrix is
+  (role ``HAZARD``, custom properties ``camplace_link``, ``camplace_robot``), whose world matrix is
   root × FK(link); collection "CamPlace Robot".
 
 ``camplace.apply_joints`` poses the links from the root's joint properties (no keyframes);
@@ -26,19 +26,22 @@ import numpy as np
 
 import bpy
 from bpy.props import StringProperty
+from bpy_extras.io_utils import ImportHelper
 from mathutils import Matrix
 
+from ..core import robot as core_robot
+from ..core.errors import CellError
 from . import scene_build
-from ._core import core
+from .extract import role
+from .props import set_role
 
 COLLECTION = "CamPlace Robot"
-ROOT_ROLE = "robot"
+ROOT_ROLE = "ROBOT"
 
 
 def _load(path):
-    robot_mod = core("robot")
     path = Path(bpy.path.abspath(str(path)))
-    robot = robot_mod.load_urdf(path)
+    robot = core_robot.load_urdf(path)
     return robot, path
 
 
@@ -57,10 +60,8 @@ def _to_rad(robot, name, value):
 
 def import_urdf(context, path):
     """Create the root empty and link objects of a URDF; nothing is created when it fails."""
-    robot_mod = core("robot")
-    CellError = core("errors").CellError
     robot, path = _load(path)
-    meshes = robot_mod.link_meshes(robot, path, "collision") or robot_mod.link_meshes(robot, path, "visual")
+    meshes = core_robot.link_meshes(robot, path, "collision") or core_robot.link_meshes(robot, path, "visual")
     if not meshes:
         raise CellError(f"{path}: no link has collision or visual geometry")
     scene = context.scene
@@ -68,7 +69,7 @@ def import_urdf(context, path):
     name = robot.robot.name or path.stem
     root = bpy.data.objects.new(f"CamPlace Robot {name}", None)
     root.empty_display_type = "ARROWS"
-    root["camplace_role"] = ROOT_ROLE
+    set_role(root, ROOT_ROLE)
     root["camplace_urdf"] = str(path)
     root["camplace_joints"] = list(robot.actuated_joint_names)
     for j in robot.actuated_joint_names:
@@ -79,7 +80,7 @@ def import_urdf(context, path):
     coll.objects.link(root)
     for i, link in enumerate(sorted(meshes)):
         verts, faces = meshes[link]
-        obj = scene_build.mesh_object(scene, f"{name} {link}", "hazard", verts, faces, coll)
+        obj = scene_build.mesh_object(scene, f"{name} {link}", "HAZARD", verts, faces, coll)
         obj["camplace_link"] = link
         obj["camplace_robot"] = root.name
         obj["camplace_order"] = 1000 + i
@@ -89,7 +90,7 @@ def import_urdf(context, path):
 
 
 def robot_roots(scene):
-    return sorted((o for o in scene.objects if o.get("camplace_role") == ROOT_ROLE and "camplace_urdf" in o),
+    return sorted((o for o in scene.objects if role(o) == ROOT_ROLE and "camplace_urdf" in o),
                   key=lambda o: o.name)
 
 
@@ -111,7 +112,7 @@ def link_objects(root):
 
 
 def _fk(robot, names, configs, links):
-    return core("robot").link_transforms(robot, list(names), np.atleast_2d(configs), links)
+    return core_robot.link_transforms(robot, list(names), np.atleast_2d(configs), links)
 
 
 def apply_joints(root):
@@ -143,7 +144,6 @@ def add_waypoint(scene, root):
 
 def waypoint_spec(scene, root, robot):
     """A core RobotSpec of the root's waypoints, times in frames, period = the scene's frame range."""
-    CellError = core("errors").CellError
     names = list(root["camplace_joints"])
     wps = sorted((w for w in scene.camplace.waypoints if w.robot == root.name), key=lambda w: w.frame)
     if not wps:
@@ -160,7 +160,7 @@ def waypoint_spec(scene, root, robot):
             raise CellError(f"{root.name}: waypoint at frame {w.frame} lacks joints {missing}; add it again")
         q.append(tuple(_to_rad(robot, n, vals[n]) for n in names))
     period = float(scene.frame_end + 1 - scene.frame_start)
-    return core("robot").RobotSpec(urdf=str(root["camplace_urdf"]), joints=tuple(names),
+    return core_robot.RobotSpec(urdf=str(root["camplace_urdf"]), joints=tuple(names),
                                    waypoint_times=tuple(float(w.frame) for w in wps), waypoints=tuple(q),
                                    period=period)
 
@@ -170,7 +170,7 @@ def animate_cycle(scene, root):
     robot, _ = _load(root["camplace_urdf"])
     spec = waypoint_spec(scene, root, robot)
     frames = np.arange(scene.frame_start, scene.frame_end + 1, dtype=float)
-    configs = core("robot").interpolate(spec, frames)
+    configs = core_robot.interpolate(spec, frames)
     links = link_objects(root)
     fk = _fk(robot, spec.joints, configs, [o["camplace_link"] for o in links])
     base = root.matrix_world.copy()
@@ -191,18 +191,14 @@ def _message(exc):
     return message(exc)
 
 
-class CAMPLACE_OT_import_urdf(bpy.types.Operator):
+class CAMPLACE_OT_import_urdf(bpy.types.Operator, ImportHelper):
     """Import a URDF robot: a root empty with joint properties and one hazard mesh per link"""
     bl_idname = "camplace.import_urdf"
     bl_label = "Import URDF"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(subtype="FILE_PATH")
+    filename_ext = ".urdf"
     filter_glob: StringProperty(default="*.urdf", options={"HIDDEN"})
-
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
 
     def execute(self, context):
         try:

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Creating CamPlace objects: helper boxes/planes, an imported cell.toml, planned cameras.
 
-Every object created here carries ``camplace_role`` and a name starting with "CamPlace ", and
-is drawn as wire (helpers) so it is recognisable in the viewport.
+Every object created here has a role (``obj.camplace.role``) and a name starting with "CamPlace ",
+and is drawn as wire (helpers) so it is recognisable in the viewport.
 """
 
 from __future__ import annotations
@@ -17,11 +17,17 @@ import numpy as np
 import bpy
 from mathutils import Matrix, Quaternion, Vector
 
-from ._core import core
+from ..core.camera import PRESETS
+from ..core.cellfile import load_cell
+from ..core.errors import CellError
+from ..core.occupancy import rigid_fit
+from .colours import importance_colours, importance_shade
+from .extract import role as role_of
+from .props import set_role
 
 RESULTS = "CamPlace Results"
 CELL = "CamPlace Cell"
-RESULT_ROLE = "result_camera"
+RESULT_ROLE = "RESULT_CAMERA"
 
 
 def _collection(scene, name: str):
@@ -48,7 +54,7 @@ def box_object(scene, name: str, role: str, lo, hi, collection=None, display="WI
     obj = bpy.data.objects.new(f"CamPlace {name}", _box_mesh(f"CamPlace {name}"))
     obj.location = tuple((lo + hi) / 2)
     obj.scale = tuple(np.maximum((hi - lo) / 2, 1e-6))
-    obj["camplace_role"] = role
+    set_role(obj, role)
     obj["camplace_name"] = name
     obj.display_type = display
     (collection or scene.collection).objects.link(obj)
@@ -64,10 +70,10 @@ def plane_object(scene, name: str, point, normal, l_max=None, size=1.0, collecti
     obj.location = tuple(point)
     obj.rotation_mode = "QUATERNION"
     obj.rotation_quaternion = Vector(normal).normalized().to_track_quat("Z", "Y")
-    obj["camplace_role"] = "access_plane"
+    set_role(obj, "ACCESS_PLANE")
     obj["camplace_name"] = name
     if l_max is not None:
-        obj["camplace_l_max"] = float(l_max)
+        obj.camplace.l_max = float(l_max)
     obj.display_type = "WIRE"
     obj.show_axis = True   # the +Z arrow is the normal
     (collection or scene.collection).objects.link(obj)
@@ -79,7 +85,7 @@ def mesh_object(scene, name: str, role: str, vertices, faces, collection=None):
     mesh.from_pydata([tuple(v) for v in np.asarray(vertices, float)], [], [tuple(int(i) for i in f) for f in faces])
     mesh.update()
     obj = bpy.data.objects.new(f"CamPlace {name}", mesh)
-    obj["camplace_role"] = role
+    set_role(obj, role)
     obj["camplace_name"] = name
     (collection or scene.collection).objects.link(obj)
     return obj
@@ -96,14 +102,12 @@ def scene_timing(scene, steps: int, period: float, t0: float = 0.0):
     scene.render.fps_base = fps * dt
     scene.frame_start = 1
     scene.frame_end = steps
-    scene["camplace_time_offset"] = float(t0)
+    scene.camplace.time_offset = float(t0)
 
 
 def import_cell(context, path):
     """Create the objects of a cell.toml in ``context.scene`` and copy its settings; returns the Workcell."""
-    CellError = core("errors").CellError
-    rigid_fit = core("occupancy").rigid_fit
-    cell = core("cellfile").load_cell(path)
+    cell = load_cell(path)
     scene = context.scene
     coll = _collection(scene, CELL)
     # Check the hazards first: nothing is created when one of them cannot be keyframed rigidly.
@@ -131,8 +135,7 @@ def import_cell(context, path):
         item = s.functions.add()
         item.name, item.weight, item.params = term.name, term.weight, json.dumps(dict(term.params))
     cam = cell.camera
-    presets = core("camera").PRESETS
-    if cam.name in presets and presets[cam.name] == cam:
+    if cam.name in PRESETS and PRESETS[cam.name] == cam:
         s.camera_preset = cam.name
     else:
         s.camera_preset = "custom"
@@ -142,29 +145,29 @@ def import_cell(context, path):
     s.max_cameras, s.target_coverage, s.visibility = p.max_cameras, p.target_coverage, p.visibility
     s.memory_limit_gb, s.threads = p.memory_limit_gb, p.threads
     s.candidate_spacing = p.candidate_spacing
-    scene["camplace_cell_name"] = cell.name
+    s.cell_name = cell.name
     scene_timing(scene, cell.steps, cell.period, float(cell.times[0]))
 
-    box_object(scene, "Workspace", "workspace", cell.grid.origin, cell.grid.max_corner, coll)
+    box_object(scene, "Workspace", "WORKSPACE", cell.grid.origin, cell.grid.max_corner, coll)
     for i, mesh in enumerate(cell.static):
-        obj = mesh_object(scene, mesh.name, "static", mesh.vertices, mesh.faces, coll)
+        obj = mesh_object(scene, mesh.name, "STATIC", mesh.vertices, mesh.faces, coll)
         obj["camplace_order"] = i
     for i, vol in enumerate(cell.mount_volumes):
-        obj = box_object(scene, f"Mount {vol.name}", "mount", vol.min, vol.max, coll)
+        obj = box_object(scene, f"Mount {vol.name}", "MOUNT_VOLUME", vol.min, vol.max, coll)
         obj["camplace_order"] = i
         obj["camplace_name"] = vol.name
-        obj["camplace_spacing"] = float(vol.spacing)
+        obj.camplace.spacing = float(vol.spacing)
     for i, plane in enumerate(cell.access_planes):
         obj = plane_object(scene, f"Access {plane.name}", plane.point, plane.normal, plane.l_max, collection=coll)
         obj["camplace_order"] = i
         obj["camplace_name"] = plane.name
     for i, zone in enumerate(cell.worker_zones):
-        obj = box_object(scene, f"Zone {zone.name}", "worker_zone", zone.min, zone.max, coll)
+        obj = box_object(scene, f"Zone {zone.name}", "WORKER_ZONE", zone.min, zone.max, coll)
         obj["camplace_order"] = i
         obj["camplace_name"] = zone.name
-        obj["camplace_l_max"] = float(zone.l_max)
+        obj.camplace.l_max = float(zone.l_max)
     for i, (body, mats) in enumerate(zip(cell.hazards, motions)):
-        obj = mesh_object(scene, body.name, "hazard", body.vertices[0], body.faces, coll)
+        obj = mesh_object(scene, body.name, "HAZARD", body.vertices[0], body.faces, coll)
         obj["camplace_order"] = i
         obj.rotation_mode = "QUATERNION"
         for t, m in enumerate(mats):
@@ -193,12 +196,6 @@ def _linear(obj):
 # --------------------------------------------------------------------------------------------
 # results
 
-def pixel_aspect(model):
-    """(pixel_aspect_x, pixel_aspect_y) ≥ 1 so that tan(v/2)/tan(h/2) = (H·pa_y)/(W·pa_x)."""
-    ratio = model.tan_half_v / model.tan_half_h * model.width / model.height   # pa_y / pa_x
-    return (1.0, ratio) if ratio >= 1.0 else (1.0 / ratio, 1.0)
-
-
 def _clear_own(collection_name: str, role: str, datablocks) -> None:
     """Remove CamPlace's own objects of ``role`` from a collection (never a user's object there),
     and their data when nothing else uses it."""
@@ -206,7 +203,7 @@ def _clear_own(collection_name: str, role: str, datablocks) -> None:
     if coll is None:
         return
     for obj in list(coll.objects):
-        if obj.get("camplace_role") == role:
+        if role_of(obj) == role:
             data = obj.data
             bpy.data.objects.remove(obj, do_unlink=True)
             if data is not None and data.users == 0:
@@ -218,14 +215,29 @@ def clear_results(scene):
     _clear_own(RESULTS, RESULT_ROLE, bpy.data.cameras)
 
 
+def no_camera_reason(plan) -> str:
+    """Why a plan holds no camera, in words (its stop reason)."""
+    if plan.stop_reason == "no_gain":
+        return ("no candidate camera position sees any voxel of importance > 0 — is a mount volume inside an obstacle "
+                "(e.g. the table), or out of sight of the robot? Move the mount volumes")
+    return f"the planner chose no camera (stop: {plan.stop_reason})"
+
+
 def write_plan(scene, cell, plan):
-    """Cameras of a plan into "CamPlace Results", render settings matching the model, results list."""
+    """Cameras of a plan into "CamPlace Results" (replacing CamPlace's earlier ones) and the results list.
+
+    Each camera: location and quaternion of the plan, ``sensor_fit = 'HORIZONTAL'`` with
+    ``angle_x`` = the model's horizontal FOV (exact at any render resolution), clip = near/far; the
+    model's vertical FOV and resolution are stored on the object (``camplace_fov_deg``,
+    ``camplace_resolution``): Blender derives a camera's vertical FOV from the scene's render aspect,
+    which stays the user's — it equals the model's for a W×H image. A plan without cameras is a
+    CellError saying why, and the earlier result is kept.
+    """
+    if not plan.cameras:
+        raise CellError(f"{no_camera_reason(plan)}; the earlier result is kept")
     clear_results(scene)
     coll = _collection(scene, RESULTS)
     model = cell.camera
-    scene.render.resolution_x, scene.render.resolution_y = model.width, model.height
-    scene.render.resolution_percentage = 100
-    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = pixel_aspect(model)
     objs = []
     for c in plan.cameras:
         name = c.name.replace("_", " ") if c.name.startswith("CamPlace") else f"CamPlace {c.name}"
@@ -238,9 +250,12 @@ def write_plan(scene, cell, plan):
         obj.rotation_mode = "QUATERNION"
         obj.location = tuple(c.pose.position)
         obj.rotation_quaternion = Quaternion(c.pose.quaternion_wxyz())
-        obj["camplace_role"] = RESULT_ROLE
+        set_role(obj, RESULT_ROLE)
         obj["camplace_gain"] = float(c.gain)
         obj["camplace_coverage"] = float(c.coverage)
+        obj["camplace_camera_model"] = model.name
+        obj["camplace_fov_deg"] = [float(model.hfov_deg), float(model.vfov_deg)]
+        obj["camplace_resolution"] = [int(model.width), int(model.height)]
         coll.objects.link(obj)
         objs.append(obj)
     write_results(scene, plan, [o.name for o in objs], "plan")
@@ -261,21 +276,7 @@ def write_results(scene, plan, names, kind):
 # importance visualisation
 
 IMPORTANCE = "CamPlace Importance"
-IMPORTANCE_ROLE = "importance"
-
-
-def importance_colours(x: np.ndarray) -> np.ndarray:
-    """White (0) → green (0.5) → red (1): RGBA (n, 4) for values x in [0, 1]."""
-    x = np.clip(np.asarray(x, float), 0.0, 1.0)[:, None]
-    white, green, red = np.array([1.0, 1.0, 1.0]), np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
-    rgb = np.where(x < 0.5, white + (green - white) * (2 * x), green + (red - green) * (2 * x - 1))
-    return np.hstack([rgb, np.ones((len(rgb), 1))])
-
-
-def importance_shade(values: np.ndarray, peak: float) -> np.ndarray:
-    """Colour-scale position 0..1 of importance values: √(k / peak), so the many voxels with a
-    small share of the peak do not all look white (the demo's figures use the same scale)."""
-    return np.sqrt(np.clip(np.asarray(values, float) / (peak or 1.0), 0.0, 1.0))
+IMPORTANCE_ROLE = "IMPORTANCE"
 
 
 def clear_importance():
@@ -341,7 +342,7 @@ def write_importance(scene, cell, imp, frames):
                             importance_shade(k[t].reshape(-1)[flat], peak))
         mesh.materials.append(mat)
         obj = bpy.data.objects.new(f"{IMPORTANCE} {t:03d}", mesh)
-        obj["camplace_role"] = IMPORTANCE_ROLE
+        set_role(obj, IMPORTANCE_ROLE)
         obj["camplace_step"] = t
         obj.hide_select = True
         coll.objects.link(obj)
