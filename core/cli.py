@@ -1,7 +1,9 @@
-"""The ``camplace`` command line: ``plan``, ``evaluate`` and ``info`` for a cell.toml.
+"""The ``camplace`` command line: ``plan``, ``evaluate`` and ``info`` for a cell.toml, and
+``cache info|clear``.
 
 Exit codes: 0 success, 2 bad input (one line on stderr naming the input, the problem and
-the fix), 1 internal error (a bug: the traceback is printed).
+the fix; also an output that cannot be written), 130 cancelled (SIGINT/Ctrl-C or SIGTERM;
+nothing is written), 1 internal error (a bug: the traceback is printed).
 """
 
 from __future__ import annotations
@@ -14,14 +16,41 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .cache import DiskCache
-from .cellfile import load_cell
 from .errors import Cancelled, CellError
-from .export import read_camera_file, write_outputs
-from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
-from .planner import builtin_optimizers
-from .progress import TerminalBar
-from .workcell import VISIBILITY_METHODS
+from .progress import CheckedProgress, Interrupts, TerminalBar
+
+# The core (numpy, trimesh, embree) is imported by _import_core() only after main() has
+# installed its signal handlers: trimesh wraps its optional imports in `except BaseException`,
+# which swallowed a Ctrl-C pressed in the first second and let the run go on.
+DiskCache = load_cell = read_camera_file = write_outputs = check_output_dir = None
+cell_info = default_cache_dir = evaluate_cell = evaluation_files = notices = plan_cell = plan_files = None
+builtin_optimizers = VISIBILITY_METHODS = None
+
+
+def _import_core() -> None:
+    global DiskCache, load_cell, read_camera_file, write_outputs, check_output_dir
+    global cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
+    global builtin_optimizers, VISIBILITY_METHODS
+    from .cache import DiskCache
+    from .cellfile import load_cell
+    from .export import check_output_dir, read_camera_file, write_outputs
+    from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
+    from .planner import builtin_optimizers
+    from .workcell import VISIBILITY_METHODS
+
+
+def _bind_writer(interrupts: Interrupts, written: list) -> None:
+    """``write_outputs`` for the cmd_* functions: holds signals off during the swap and records
+    what was written (for an honest message when a signal comes after that)."""
+    from . import export
+
+    def write(out_dir, files):
+        paths = export.write_outputs(out_dir, files, interrupts=interrupts)
+        written.append(out_dir)
+        return paths
+
+    global write_outputs
+    write_outputs = write
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,6 +80,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="also write evaluation.json here")
     p = sub.add_parser("info", help="grid size, steps, candidates and estimated memory and time")
     common(p)
+    p = sub.add_parser("cache", help="the sight-line cache: 'info' (folder, entries, size, cap) or 'clear'")
+    csub = p.add_subparsers(dest="cache_command", required=True)
+    for name, text in (("info", "folder, number of entries, total size and the size cap"),
+                       ("clear", "remove every cache entry (nothing else in the folder)")):
+        c = csub.add_parser(name, help=text)
+        c.add_argument("--cache-dir", type=Path, default=None, help=f"cache folder (default {default_cache_dir()})")
     return ap
 
 
@@ -63,8 +98,18 @@ def _cell(args, **extra):
     return cell
 
 
+def _warn(message: str) -> None:
+    print(f"camplace: warning: {message}", file=sys.stderr, flush=True)
+
+
 def _cache(args):
-    return None if args.no_cache else DiskCache(args.cache_dir or default_cache_dir())
+    """The disk cache, probed first: one that cannot be written is warned about once (and still
+    read where it is a readable folder); the run goes on."""
+    if args.no_cache:
+        return None
+    cache = DiskCache(args.cache_dir or default_cache_dir(), warn=_warn)
+    cache.check()
+    return cache
 
 
 def _print_cameras(result, out=None):
@@ -126,11 +171,52 @@ def cmd_info(args, bar) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    bar = None if args.quiet or not sys.stderr.isatty() and os.environ.get("CAMPLACE_PROGRESS") != "1" else TerminalBar()
+def cmd_cache(args, bar) -> int:
+    folder = args.cache_dir or default_cache_dir()
+    if os.path.lexists(folder) and not Path(folder).is_dir():
+        raise CellError(f"--cache-dir {folder}: exists and is not a folder; give the cache folder")
+    cache = DiskCache(folder)
+    if args.cache_command == "info":
+        info = cache.info()
+        print(f"folder   {info['folder']}{'' if info['exists'] else '  (does not exist yet)'}")
+        print(f"entries  {info['entries']}")
+        print(f"size     {info['bytes'] / 1e6:.1f} MB")
+        print(f"cap      {info['max_bytes'] / 1e9:g} GB (CAMPLACE_CACHE_MAX_GB, default 2)")
+        return 0
     try:
-        return {"plan": cmd_plan, "evaluate": cmd_evaluate, "info": cmd_info}[args.command](args, bar)
+        count, size = cache.clear()
+    except OSError as exc:
+        raise CellError(f"--cache-dir {folder}: cannot remove entries ({exc.strerror or exc}); "
+                        "check the folder's permissions") from None
+    print(f"removed {count} entries ({size / 1e6:.1f} MB) from {folder}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit code (see the module docstring).
+
+    SIGINT and SIGTERM are one clean path (:class:`camplace.progress.Interrupts`): while the
+    core is imported they are only recorded, afterwards they raise ``KeyboardInterrupt``, and
+    the progress callback and the output swap also check for one a library swallowed. The
+    output folder is checked before computing. The previous handlers are restored on return.
+    """
+    interrupts = Interrupts().install()
+    bar = args = None
+    written: list = []
+    try:
+        with interrupts.deferred():
+            _import_core()
+        args = _parser().parse_args(argv)
+        if args.command != "cache":
+            tty = sys.stderr.isatty() or os.environ.get("CAMPLACE_PROGRESS") == "1"
+            bar = CheckedProgress(None if args.quiet or not tty else TerminalBar(), interrupts)
+        if getattr(args, "out", None) is not None:
+            check_output_dir(args.out)            # before computing: an output that cannot be written
+        _bind_writer(interrupts, written)
+        commands = {"plan": cmd_plan, "evaluate": cmd_evaluate, "info": cmd_info, "cache": cmd_cache}
+        code = commands[args.command](args, bar)
+        interrupts.check()                        # a signal that some library caught and dropped
+        return code
     except CellError as exc:
         if bar:
             bar.close()
@@ -139,7 +225,10 @@ def main(argv=None) -> int:
     except (Cancelled, KeyboardInterrupt):
         if bar:
             bar.close()
-        print("camplace: cancelled; nothing was written", file=sys.stderr)
+        if written:
+            print(f"camplace: cancelled after {written[-1]} was written completely", file=sys.stderr)
+        else:
+            print("camplace: cancelled; nothing was written", file=sys.stderr)
         return 130
     except Exception:
         if bar:
@@ -147,6 +236,8 @@ def main(argv=None) -> int:
         traceback.print_exc()
         print("camplace: internal error (a bug); please report it with the traceback above", file=sys.stderr)
         return 1
+    finally:
+        interrupts.uninstall()
 
 
 if __name__ == "__main__":

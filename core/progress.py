@@ -50,3 +50,88 @@ class TerminalBar:
             self.stream.write("\n")
             self.stream.flush()
             self._stage = None
+
+
+class Interrupts:
+    """SIGINT and SIGTERM as one clean cancellation, for a command line's ``main``.
+
+    While installed, either signal records itself in :attr:`received` and raises
+    :class:`KeyboardInterrupt` in the main thread — except inside :meth:`deferred`, where it
+    is only recorded (imports that swallow ``BaseException``, the swap of an output set).
+    :meth:`check` raises :class:`core.errors.Cancelled` once a signal was received, so a
+    signal that some library caught and dropped still cancels the run at the next check.
+    """
+
+    SIGNALS = ("SIGINT", "SIGTERM")
+
+    def __init__(self):
+        self.received = None
+        self._depth = 0
+        self._previous = {}
+
+    def install(self) -> "Interrupts":
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self                       # signal handlers can only be set from the main thread
+        for name in self.SIGNALS:
+            sig = getattr(signal, name, None)
+            if sig is not None:
+                self._previous[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def uninstall(self) -> None:
+        import signal
+
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous if previous is not None else signal.SIG_DFL)
+        self._previous = {}
+
+    def _handler(self, signum, frame):
+        self.received = signum
+        if self._depth == 0:
+            raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise :class:`Cancelled` if a signal arrived (even one that was swallowed)."""
+        if self.received is not None:
+            from .errors import Cancelled
+
+            raise Cancelled(f"signal {self.received}")
+
+    def deferred(self, raise_after: bool = True):
+        """A context in which signals are only recorded; with ``raise_after`` a signal received
+        inside raises :class:`KeyboardInterrupt` when the context is left."""
+        interrupts = self
+
+        class _Deferred:
+            def __enter__(self):
+                interrupts._depth += 1
+                return interrupts
+
+            def __exit__(self, exc_type, exc, tb):
+                interrupts._depth -= 1
+                if raise_after and exc_type is None and interrupts._depth == 0 and interrupts.received is not None:
+                    raise KeyboardInterrupt
+                return False
+
+        return _Deferred()
+
+
+class CheckedProgress:
+    """A progress callback that first checks :class:`Interrupts` (raising ``Cancelled``), then
+    forwards to ``bar`` (a :class:`TerminalBar` or None)."""
+
+    def __init__(self, bar, interrupts: Interrupts):
+        self.bar = bar
+        self.interrupts = interrupts
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        self.interrupts.check()
+        if self.bar is not None:
+            self.bar(stage, done, total)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
