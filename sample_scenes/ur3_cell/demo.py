@@ -40,6 +40,8 @@ from camplace.planner import evaluate  # noqa: E402
 from camplace.progress import TerminalBar  # noqa: E402
 
 CELL = HERE / "cell.toml"
+#: The second sample cell (thick STL links, ceiling and wall mounts), planned in the same run.
+PANDA_CELL = ROOT / "sample_scenes" / "panda_cell" / "cell.toml"
 COUNTS = (1, 2, 3)
 
 #: Oščádal et al. 2023, sec. 6 (c_rel in %): the calculated cameras and the 30 subjects.
@@ -91,11 +93,37 @@ def run(out: Path, cache_dir: Path | None, skip_paper: bool, samples: int, seed:
         bar.close()
 
     t0 = time.perf_counter()
+    panda = plan_second_cell(out.parent / "panda_cell", cache_dir, bar)
+    timings["panda_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
     figures(out, cell, prepared, imp, result, per_k, base, paper)
     timings["figures_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     return dict(cell=cell, prepared=prepared, result=result, per_k=per_k, base=base, paper=paper,
-                timings=timings, samples=samples, seed=seed)
+                timings=timings, samples=samples, seed=seed, panda=panda)
+
+
+def plan_second_cell(out: Path, cache_dir: Path | None, bar):
+    """Plan 1→3 cameras for the Panda cell (target 1.0) and write its plan.json/importance.npz."""
+    cell = load_cell(PANDA_CELL, overrides={"max_cameras": 3, "target_coverage": 1.0})
+    run_ = plan_cell(cell, cache=None if cache_dir is None else DiskCache(cache_dir), progress=bar)
+    write_outputs(out, plan_files(run_))
+    return run_
+
+
+def second_cell_table(run_) -> list:
+    """Markdown lines: the Panda cell's planned cameras with gains and cumulative coverage."""
+    cell, prepared, result = run_.cell, run_.prepared, run_.plan
+    lines = [f"## Second sample: Panda cell (`{PANDA_CELL.relative_to(ROOT)}`)\n",
+             f"{cell.steps} steps, {len(prepared.candidates)} candidates in {len(cell.mount_volumes)} mount volumes, "
+             f"embree visibility, target 1.0 (stop: {result.stop_reason}).\n",
+             "| cameras | mount volume | position (m) | gain (%) | coverage (%) |", "|---:|---|---|---:|---:|"]
+    for k, c in enumerate(result.cameras, 1):
+        vol = cell.mount_volumes[int(prepared.candidate_volume[c.candidate])].name
+        lines.append(f"| {k} | {vol} | {', '.join(f'{v:.2f}' for v in c.pose.position)} | {100 * c.gain:.2f} | "
+                     f"{100 * c.coverage:.4f} |")
+    return lines
 
 
 def summarise(out: Path, r: dict) -> str:
@@ -147,11 +175,15 @@ def summarise(out: Path, r: dict) -> str:
     for c in cams:
         md.append(f"| {c['name']} | {c['volume']} | {', '.join(f'{v:.2f}' for v in c['position'])} | "
                   f"{c['gain_pct']:.2f} | {c['coverage_pct']:.2f} |")
+    md.append("")
+    md += second_cell_table(r["panda"])
+    summary["panda_cell"] = {"cell": str(PANDA_CELL.relative_to(ROOT)), "stop_reason": r["panda"].plan.stop_reason,
+                             "coverage_pct": [round(100 * c.coverage, 6) for c in r["panda"].plan.cameras]}
     t = r["timings"]
     md.append("")
     md.append(f"Run time {t['total_s']:.0f} s: plan {t['plan_s']:.0f} s, baseline {t['baseline_s']:.0f} s"
               + (f", paper visibility {t['paper_eval_s']:.0f} s" if "paper_eval_s" in t else "")
-              + f", figures {t['figures_s']:.0f} s.")
+              + f", Panda cell {t['panda_s']:.0f} s, figures {t['figures_s']:.0f} s.")
     write_outputs(out, {"summary.json": summary, "summary.md": lambda p: p.write_text("\n".join(md) + "\n")})
     return table
 
@@ -455,10 +487,13 @@ def main(argv=None) -> int:
         cov = r["base"][k][1] * 100
         print(f"  {k} camera(s): mean {cov.mean():5.1f}  min {cov.min():5.1f}  max {cov.max():5.1f}  (n = {len(cov)})")
     print("\n" + table)
+    print("\n" + "\n".join(second_cell_table(r["panda"])))
     t = r["timings"]
     print(f"\nwrote {args.out}/: plan.json importance.npz baseline.json summary.json summary.md "
-          f"{'' if r['paper'] is None else 'evaluation_paper.json '}importance.png coverage_over_cycle.png baseline_boxplot.png")
-    print(f"total run time {t['total_s']:.1f} s (plan {t['plan_s']:.1f} s, baseline {t['baseline_s']:.1f} s"
+          f"{'' if r['paper'] is None else 'evaluation_paper.json '}importance.png coverage_over_cycle.png baseline_boxplot.png; "
+          f"{args.out.parent / 'panda_cell'}/: plan.json importance.npz")
+    print(f"total run time {t['total_s']:.1f} s (plan {t['plan_s']:.1f} s, Panda cell {t['panda_s']:.1f} s, "
+          f"baseline {t['baseline_s']:.1f} s"
           + (f", paper visibility {t['paper_eval_s']:.1f} s" if "paper_eval_s" in t else "")
           + f", figures {t['figures_s']:.1f} s)")
     return 0

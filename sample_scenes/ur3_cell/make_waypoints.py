@@ -38,6 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from camplace.robot import link_meshes, resolve_uri
+from camplace.robot import load_urdf as camplace_load_urdf
+from camplace.transforms import rpy_matrix
+
 CELL_DIR = Path(__file__).resolve().parent
 CELL_FILES = (CELL_DIR / "cell.toml", CELL_DIR / "cell_coarse.toml")
 
@@ -130,43 +134,19 @@ def package_root(package: str = "example-robot-data") -> Path:
     raise FileNotFoundError(f"{package} not found under any cmeel.prefix on sys.path")
 
 
-def resolve_uri(uri: str, base_dir: Path = CELL_DIR) -> str:
-    """Map a ``package://example-robot-data/...`` URI or a path relative to the cell."""
-    if uri.startswith(PACKAGE_PREFIX):
-        return str(package_root() / uri[len(PACKAGE_PREFIX):])
-    return str((base_dir / uri).resolve())
+def urdf_path(uri: str = URDF_URI) -> Path:
+    """The UR3's URDF file, resolved as CamPlace resolves a cell's ``robot.urdf``."""
+    return resolve_uri(uri, CELL_DIR)
 
 
-def load_urdf(uri: str = URDF_URI, collision: bool = True):
-    """The UR3 as a yourdfpy.URDF (meshes resolved through the cmeel prefix)."""
-    import yourdfpy
-
-    return yourdfpy.URDF.load(
-        resolve_uri(uri),
-        filename_handler=lambda fname: resolve_uri(fname),
-        load_meshes=False,
-        build_scene_graph=True,
-        build_collision_scene_graph=collision,
-        load_collision_meshes=collision,
-    )
-
-
-def rpy_matrix(rpy_rad) -> np.ndarray:
-    """URDF convention: R = Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
-    r, p, y = rpy_rad
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+def load_urdf(uri: str = URDF_URI):
+    """The UR3 as a yourdfpy.URDF, parsed as CamPlace parses it (no meshes)."""
+    return camplace_load_urdf(urdf_path(uri))
 
 
 def base_transform(position=BASE_POSITION, rpy_deg=BASE_RPY_DEG) -> np.ndarray:
     T = np.eye(4)
-    T[:3, :3] = rpy_matrix(np.radians(rpy_deg))
+    T[:3, :3] = rpy_matrix(*np.radians(rpy_deg))
     T[:3, 3] = position
     return T
 
@@ -376,7 +356,7 @@ def check_waypoints(cell_path):
     robot = cell["robot"]
     if robot["urdf"] != URDF_URI:
         raise ValueError(f"{cell_path}: unexpected robot {robot['urdf']}")
-    urdf = load_urdf(collision=False)
+    urdf = load_urdf()
     T_base = base_transform(robot["base_position"], robot["base_rpy_deg"])
     tool_length = _tool_tip_length(cell)
     out = []
@@ -390,14 +370,11 @@ def check_waypoints(cell_path):
 
 # --------------------------------------------------------------- swept volume
 def link_point_sets(urdf):
-    """Per collision geometry node: (link frame name, convex-hull vertices in that frame)."""
-    scene = urdf.collision_scene
-    sets = []
-    for node in scene.graph.nodes_geometry:
-        T, geom_name = scene.graph.get(node)
-        verts = scene.geometry[geom_name].convex_hull.vertices
-        sets.append((node, np.asarray(verts)))
-    return sets
+    """Per link with collision geometry: (link name, convex-hull vertices in the link frame)."""
+    import trimesh
+
+    meshes = link_meshes(urdf, urdf_path(), "collision")
+    return [(link, np.asarray(trimesh.Trimesh(v, f, process=False).convex_hull.vertices)) for link, (v, f) in meshes.items()]
 
 
 def tool_points(n=24):
@@ -413,15 +390,14 @@ def swept_points(urdf, T_base, qs):
 
     Returns (robot_points [S, N, 3], tool_points [S, M, 3]).
     """
-    scene = urdf.collision_scene
     sets = link_point_sets(urdf)
     tp = np.column_stack([tool_points(), np.ones(len(tool_points()))])
     robot_pts, tool_pts = [], []
     for q in qs:
         urdf.update_cfg(dict(zip(JOINTS, q)))
         pts = []
-        for node, v in sets:
-            T = T_base @ scene.graph.get(node)[0]
+        for link, v in sets:
+            T = T_base @ urdf.get_transform(link, urdf.base_link)
             pts.append(v @ T[:3, :3].T + T[:3, 3])
         robot_pts.append(np.vstack(pts))
         Tf = T_base @ urdf.get_transform(FLANGE, urdf.base_link)
@@ -489,7 +465,7 @@ def write_block(path: Path, block: str) -> None:
 # ----------------------------------------------------------------------- main
 def analyse():
     """Solve the cycle and compute every check; returns a dict of results."""
-    urdf = load_urdf(collision=True)
+    urdf = load_urdf()
     chain = Chain(urdf)
     T_base = base_transform()
     qmap = solve_cycle(chain, T_base)
