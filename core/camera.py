@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from trimesh.transformations import quaternion_from_matrix, quaternion_matrix
 
 from .errors import CellError
 
@@ -178,34 +179,18 @@ def pose_from_vectors(position, forward, up=None) -> CameraPose:
 
 
 def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix (Shepperd's method)."""
-    m = np.asarray(rot, float)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
+    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix (trimesh's conversion)."""
+    m = np.eye(4)
+    m[:3, :3] = np.asarray(rot, float)
+    q = quaternion_from_matrix(m)
+    q = q / np.linalg.norm(q)
     return -q if q[0] < 0 else q
 
 
 def quaternion_to_matrix(q) -> np.ndarray:
-    """3×3 rotation matrix of a quaternion (w, x, y, z); it is normalised first."""
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """3×3 rotation matrix of a quaternion (w, x, y, z); it is normalised first (trimesh's conversion)."""
+    q = np.asarray(q, float)
+    return quaternion_matrix(q / np.linalg.norm(q))[:3, :3]
 
 
 def frustum_test(model: CameraModel, positions, forwards, ups, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:
