@@ -36,3 +36,7 @@ def make_cell(hazards, grid=None, steps=1, period=1.0, **kw):
 @pytest.fixture
 def data_dir():
     return DATA
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a test of 30 s or more (runs by default; -m 'not slow' skips it)")
