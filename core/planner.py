@@ -36,19 +36,11 @@ def candidate_positions(cell: Workcell):
 
     Each axis gets floor(extent / spacing) + 1 points, centred in the box; a flat box gives a
     single layer. Order is volume, then x, y, z — the stable tie-break of the greedy search.
+    The boxes were checked by :func:`camplace.workcell.validate_workcell` when the cell was built.
     """
     pts, owner = [], []
-    lo_grid, hi_grid = cell.grid.origin_array, cell.grid.max_corner
     for v, vol in enumerate(cell.mount_volumes):
         lo, hi = np.asarray(vol.min, float), np.asarray(vol.max, float)
-        if vol.spacing <= 0:
-            raise CellError(f"mount volume {vol.name!r}: spacing = {vol.spacing} must be > 0 m (e.g. 0.05)")
-        if np.any(hi < lo):
-            raise CellError(f"mount volume {vol.name!r}: max {hi.tolist()} is below min {lo.tolist()} on some axis; the box is empty — swap or fix the corners")
-        gap = np.linalg.norm(np.maximum(np.maximum(lo_grid - hi, lo - hi_grid), 0.0))
-        if gap > cell.camera.far:
-            raise CellError(f"mount volume {vol.name!r} is {gap:.2f} m from the grid, beyond the camera's far limit "
-                            f"({cell.camera.far} m): no candidate could see anything; move it closer")
         axes = []
         for a in range(3):
             n = int(np.floor((hi[a] - lo[a]) / vol.spacing + 1e-9)) + 1

@@ -180,6 +180,11 @@ def validate_workcell(cell: Workcell) -> Workcell:
         if any(h < l for l, h in zip(vol.min, vol.max)):
             raise CellError(f"mount volume {vol.name!r}: max {list(vol.max)} is below min {list(vol.min)} on some axis; "
                             f"the box is empty — swap or fix the corners")
+        gap = float(np.linalg.norm(np.maximum(np.maximum(cell.grid.origin_array - np.asarray(vol.max, float),
+                                                         np.asarray(vol.min, float) - cell.grid.max_corner), 0.0)))
+        if gap > cell.camera.far:
+            raise CellError(f"mount volume {vol.name!r} is {gap:.2f} m from the grid, beyond the camera's far limit "
+                            f"({cell.camera.far} m): no candidate could see anything; move it closer")
     check_candidates(cell.mount_volumes, cell.planner.memory_limit_gb)
     t = cell.steps
     if t < 1:
