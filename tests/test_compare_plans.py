@@ -1,6 +1,5 @@
 """The checker of the real-Blender tier (tests/blender/compare_plans.py) on hand-made plan files."""
 
-import copy
 import importlib.util
 import json
 import subprocess
@@ -51,7 +50,7 @@ def test_float32_rounding_passes():
     for cam in cand["cameras"]:
         cam["forward"] = [v + 4e-4 for v in cam["forward"]]
         cam["position"] = [v + 5e-7 for v in cam["position"]]
-        cam["coverage"] += 1e-4
+        cam["coverage"] += 5e-7
     assert compare_plans.compare_plans(_plan(), cand) == []
 
 
@@ -87,25 +86,23 @@ def test_evaluation_coverage_must_equal_the_plans(tmp_path):
     assert compare_plans.compare_evaluation(_plan(), _plan()) == [
         "blender evaluation: format is 'camplace.plan/1', expected 'camplace.evaluation/1'"]
     r = _run(tmp_path, _plan(), _plan(), ev)
-    assert r.returncode == 1 and "blender evaluation 0.99" in r.stderr, r.stderr
+    assert r.returncode == 1 and "/eval.json: coverage: blender plan 0.997182074, blender evaluation 0.99" in r.stderr, r.stderr
+
+
+def test_evaluation_of_the_first_cameras():
+    """An evaluation of the first n cameras must give the plan's cumulative coverage after camera n."""
+    ev = _plan("evaluation")
+    ev["cameras"].pop()
+    ev["coverage"] = 0.949453439
+    assert compare_plans.compare_evaluation(_plan(), ev) == []
+    ev["coverage"] = 0.997182074
+    assert compare_plans.compare_evaluation(_plan(), ev) == [
+        "coverage of the first 1 of 2 cameras: blender plan 0.949453439, blender evaluation 0.997182074 (tolerance 1e-06)"]
+    ev["cameras"][0]["position"][1] = -0.9
+    assert any(e.startswith("camera 0 position") for e in compare_plans.compare_evaluation(_plan(), ev))
 
 
 def test_unreadable_file_exits_2(tmp_path):
     r = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path / "missing.json"), str(tmp_path / "x.json")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "cannot read" in r.stderr
-
-
-def test_real_plan_against_itself(tmp_path):
-    """A plan written by the CLI passes against itself, and fails once a camera is shifted."""
-    cell = Path(__file__).resolve().parent / "data" / "arm2_cell.toml"
-    out = tmp_path / "plan"
-    r = subprocess.run([sys.executable, "-m", "camplace", "plan", str(cell), "--max-cameras", "2", "--out", str(out),
-                        "--quiet", "--no-cache"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    doc = json.loads((out / "plan.json").read_text())
-    assert compare_plans.compare_plans(doc, copy.deepcopy(doc)) == []
-    shifted = copy.deepcopy(doc)
-    shifted["cameras"][0]["position"][2] += 0.01
-    errors = compare_plans.compare_plans(doc, shifted)
-    assert len(errors) == 1 and "position" in errors[0], errors

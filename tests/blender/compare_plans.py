@@ -10,13 +10,13 @@ REFERENCE is the core CLI's ``plan.json`` (``camplace plan``), CANDIDATE the add
 - camera ``position`` equal within ``--pos-tol`` (1e-6 m), camera by camera in selection order;
 - camera ``forward`` (unit optical axis) equal within ``--fwd-tol`` (1e-3 per component: Blender
   stores float32 vertices, which moves the aim slightly, see docs/blender_addon.md);
-- per-camera cumulative ``coverage`` within ``--cam-cov-tol`` (1e-3, as tier 1's test);
+- each camera's cumulative ``coverage`` within ``--cam-cov-tol`` (1e-6; tier 1's test allows 1e-3);
 - the plan's ``coverage`` equal within ``--cov-tol`` (1e-6).
 
-With ``--evaluation``: a ``camplace.evaluation/1`` document of the CANDIDATE's cameras
-(``--command camplace evaluate --cameras CANDIDATE --out DIR``); its cameras must be the
-candidate's (positions within ``--pos-tol``) and its ``coverage`` equal the candidate's within
-``--cov-tol``.
+With ``--evaluation`` (repeatable): a ``camplace.evaluation/1`` document of the first n of the
+CANDIDATE's cameras (``--command camplace evaluate --cameras FILE --out DIR``); its cameras must
+be those (positions within ``--pos-tol``) and its ``coverage`` the candidate's cumulative
+coverage after camera n (for all cameras: the plan's ``coverage``) within ``--cov-tol``.
 
 Exit status 0 when everything agrees (one summary line), 1 with one line per difference that
 names the field and both numbers, 2 for an unreadable file. Needs only the standard library.
@@ -40,7 +40,7 @@ class Tolerances:
     position: float = 1e-6  # m
     forward: float = 1e-3  # per component of the unit optical axis
     coverage: float = 1e-6  # the plan's c_rel (fraction)
-    camera_coverage: float = 1e-3  # each camera's cumulative c_rel
+    camera_coverage: float = 1e-6  # each camera's cumulative c_rel
 
 
 def _vec(value, n: int, where: str) -> list[float]:
@@ -108,13 +108,14 @@ def compare_plans(ref: dict, cand: dict, tol: Tolerances = Tolerances(),
 
 def compare_evaluation(plan: dict, evaluation: dict, tol: Tolerances = Tolerances(),
                        plan_label: str = "blender plan", eval_label: str = "blender evaluation") -> list[str]:
-    """The differences between a plan and the evaluation of its cameras."""
+    """The differences between a plan and the evaluation of its first n cameras (n = all, or fewer)."""
     errors = _check_format(plan, PLAN_FORMAT, plan_label) + _check_format(evaluation, EVALUATION_FORMAT, eval_label)
     if errors:
         return errors
     pc, ec = plan["cameras"], evaluation["cameras"]
-    if len(pc) != len(ec):
-        errors.append(f"number of cameras: {plan_label} {len(pc)}, {eval_label} {len(ec)}")
+    n = len(ec)
+    if not 0 < n <= len(pc):
+        return [f"number of cameras: {plan_label} {len(pc)}, {eval_label} {n} (expected 1..{len(pc)})"]
     for i, (a, b) in enumerate(zip(pc, ec)):
         try:
             pa, pb = _vec(a.get("position"), 3, f"{plan_label} camera {i}"), _vec(b.get("position"), 3, f"{eval_label} camera {i}")
@@ -124,9 +125,13 @@ def compare_evaluation(plan: dict, evaluation: dict, tol: Tolerances = Tolerance
         ok, d = _close_vec(pa, pb, tol.position)
         if not ok:
             errors.append(f"camera {i} position: {plan_label} {_fmt(pa)}, {eval_label} {_fmt(pb)} (max difference {d:.3g} m)")
-    ca, cb = plan.get("coverage"), evaluation.get("coverage")
-    if not isinstance(ca, (int, float)) or not isinstance(cb, (int, float)) or not abs(ca - cb) <= tol.coverage:
-        errors.append(f"coverage: {plan_label} {ca}, {eval_label} {cb} (tolerance {tol.coverage:g})")
+    if n == len(pc):
+        what, want = "coverage", plan.get("coverage")
+    else:
+        what, want = f"coverage of the first {n} of {len(pc)} cameras", pc[n - 1].get("coverage")
+    got = evaluation.get("coverage")
+    if not isinstance(want, (int, float)) or not isinstance(got, (int, float)) or not abs(want - got) <= tol.coverage:
+        errors.append(f"{what}: {plan_label} {want}, {eval_label} {got} (tolerance {tol.coverage:g})")
     return errors
 
 
@@ -139,7 +144,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("reference", type=Path, help="the core CLI's plan.json")
     ap.add_argument("candidate", type=Path, help="the Blender add-on's plan.json of the same cell")
-    ap.add_argument("--evaluation", type=Path, help="evaluation.json of the candidate's cameras")
+    ap.add_argument("--evaluation", type=Path, action="append", default=[],
+                    help="evaluation.json of the candidate's first n cameras (repeatable)")
     d = Tolerances()
     ap.add_argument("--pos-tol", type=float, default=d.position)
     ap.add_argument("--fwd-tol", type=float, default=d.forward)
@@ -149,16 +155,17 @@ def main(argv=None) -> int:
     tol = Tolerances(args.pos_tol, args.fwd_tol, args.cov_tol, args.cam_cov_tol)
     try:
         ref, cand = _load(args.reference), _load(args.candidate)
-        ev = _load(args.evaluation) if args.evaluation else None
+        evs = [(path, _load(path)) for path in args.evaluation]
     except (OSError, ValueError) as exc:
         print(f"compare_plans: cannot read: {exc}", file=sys.stderr)
         return 2
     errors = compare_plans(ref, cand, tol)
-    if ev is not None and not _check_format(cand, PLAN_FORMAT, "blender"):
-        errors += compare_evaluation(cand, ev, tol)
+    if not _check_format(cand, PLAN_FORMAT, "blender"):
+        for path, ev in evs:
+            errors += [f"{path.parent.name}/{path.name}: {e}" for e in compare_evaluation(cand, ev, tol)]
     if errors:
         print(f"compare_plans: FAIL: {args.candidate} differs from {args.reference}"
-              + (f" / {args.evaluation}" if ev is not None else "") + ":", file=sys.stderr)
+              + "".join(f" / {path}" for path, _ in evs) + ":", file=sys.stderr)
         for e in errors:
             print(f"  {e}", file=sys.stderr)
         return 1
@@ -169,8 +176,8 @@ def main(argv=None) -> int:
                 for a, b in zip(ref["cameras"], cand["cameras"])), default=0.0)
     msg = (f"compare_plans: OK: {n} cameras, max position difference {dpos:.2g} m, max forward difference "
            f"{dfwd:.2g}, coverage core {ref['coverage']} blender {cand['coverage']}")
-    if ev is not None:
-        msg += f", evaluation {ev['coverage']}"
+    for path, ev in evs:
+        msg += f", evaluation of {len(ev['cameras'])} cameras {ev['coverage']}"
     print(msg)
     return 0
 
