@@ -189,3 +189,32 @@ def check_hazards(vertices: int, links: int, steps: int, limit_gb: float) -> int
                         f"memory limit of {limit_gb:g} GB; use a larger robot.step, a shorter period or simpler meshes "
                         f"(or raise planner.memory_limit_gb)")
     return need
+
+
+# --- Peak memory of a plan ------------------------------------------------------------------
+# One estimate, from counts only, used both to refuse a stage before it allocates
+# (:func:`check_stage`, called by :func:`core.planner.prepare`) and by ``camplace info``.
+
+#: Work space (bytes) of one block of the occupancy: sample positions of a block of steps and
+#: points with their triangle corners, inward nudge and velocities (:mod:`core.occupancy`).
+OCCUPANCY_CHUNK_BYTES = 128 * 2 ** 20
+#: Bytes per sample point per step inside such a block (measured peak of the block's temporaries).
+POINT_STEP_BYTES = 400
+#: Bytes per (face, step) while the longest edges are found (corners, edges, lengths).
+EDGE_FACE_STEP_BYTES = 200
+#: Bytes per (point, face) element of the winding-number inside test.
+WINDING_ELEMENT_BYTES = 250
+
+
+def occupancy_blocks(steps: int, points: int) -> tuple:
+    """(steps per block, points per block) for one body's ``points`` samples over ``steps``:
+    a block's positions, one step before and after it included, fit :data:`OCCUPANCY_CHUNK_BYTES`."""
+    budget = max(1, OCCUPANCY_CHUNK_BYTES // POINT_STEP_BYTES)
+    points = max(1, int(points))
+    if points * (steps + 2) <= budget:
+        return int(steps), points
+    s = budget // points - 2
+    if s >= 8:
+        return int(s), points
+    s = min(int(steps), 8)
+    return s, max(1, budget // (s + 2))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import Grid
-from .workcell import HazardBody, Workcell, hazard_velocities
+from .workcell import HazardBody, Workcell
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,9 +46,7 @@ def surface_samples(vertices: np.ndarray, faces: np.ndarray, spacing: float):
     steps. Returns (faces index (m,), barycentric weights (m, 3)).
     """
     verts = vertices if vertices.ndim == 3 else vertices[None]
-    tri = verts[:, faces]                                  # (T, F, 3, 3)
-    edges = np.stack([tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 1], tri[:, :, 0] - tri[:, :, 2]], axis=2)
-    longest = np.linalg.norm(edges, axis=-1).max(axis=(0, 2))   # (F,)
+    longest = _longest_edges(verts, np.asarray(faces))       # (F,)
     n_sub = np.maximum(1, np.ceil(longest / spacing).astype(int))
     face_ids, weights = [], []
     for n in np.unique(n_sub):
@@ -57,6 +55,26 @@ def surface_samples(vertices: np.ndarray, faces: np.ndarray, spacing: float):
         face_ids.append(np.repeat(ids, len(lat)))
         weights.append(np.tile(lat, (len(ids), 1)))
     return np.concatenate(face_ids), np.concatenate(weights)
+
+
+def _longest_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Longest edge (F,) of every face over all steps of ``vertices`` (T, V, 3), computed in
+    blocks of steps and faces of at most :data:`core.budget.OCCUPANCY_CHUNK_BYTES`."""
+    from .budget import EDGE_FACE_STEP_BYTES, OCCUPANCY_CHUNK_BYTES
+
+    t_steps, n_faces = vertices.shape[0], len(faces)
+    longest = np.zeros(n_faces)
+    per_block = max(1, OCCUPANCY_CHUNK_BYTES // EDGE_FACE_STEP_BYTES)
+    f_block = max(1, min(n_faces, per_block))
+    t_block = max(1, per_block // f_block)
+    for f0 in range(0, n_faces, f_block):
+        fc = faces[f0:f0 + f_block]
+        out = longest[f0:f0 + f_block]
+        for t0 in range(0, t_steps, t_block):
+            tri = vertices[t0:t0 + t_block][:, fc]                   # (t, f, 3, 3)
+            edges = np.stack([tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 1], tri[:, :, 0] - tri[:, :, 2]], axis=2)
+            np.maximum(out, np.linalg.norm(edges, axis=-1).max(axis=(0, 2)), out=out)
+    return longest
 
 
 def _points_from_barycentric(vertices: np.ndarray, faces: np.ndarray, face_ids, weights) -> np.ndarray:
@@ -193,23 +211,32 @@ def _signed_volume(vertices, faces) -> float:
     return float(np.einsum("fk,fk->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0)
 
 
-def winding_number(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+def winding_number(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int | None = None) -> np.ndarray:
     """Generalised winding number (m,) of ``points`` w.r.t. a triangle mesh (solid angles,
     Van Oosterom & Strackee): about ±1 inside a closed surface, 0 outside, whatever the
-    vertex numbering (it needs no matching edges, only consistent winding)."""
-    tri = vertices[faces]                                            # (F, 3, 3)
+    vertex numbering (it needs no matching edges, only consistent winding).
+
+    Work arrays hold at most ``chunk`` (point, face) elements (default: what fits
+    :data:`core.budget.OCCUPANCY_CHUNK_BYTES`); a mesh with more faces than that is summed in
+    blocks of faces too."""
+    from .budget import OCCUPANCY_CHUNK_BYTES, WINDING_ELEMENT_BYTES
+
+    chunk = chunk or max(1, OCCUPANCY_CHUNK_BYTES // WINDING_ELEMENT_BYTES)
     out = np.zeros(len(points))
-    step = max(1, chunk // max(1, len(faces)))
-    for s in range(0, len(points), step):
-        p = points[s:s + step]
-        a = tri[None, :, 0] - p[:, None]
-        b = tri[None, :, 1] - p[:, None]
-        c = tri[None, :, 2] - p[:, None]
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        num = np.einsum("mfk,mfk->mf", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("mfk,mfk->mf", a, b) * lc
-               + np.einsum("mfk,mfk->mf", b, c) * la + np.einsum("mfk,mfk->mf", c, a) * lb)
-        out[s:s + step] = 2.0 * np.arctan2(num, den).sum(axis=1) / (4.0 * np.pi)
+    f_block = max(1, min(len(faces), chunk))
+    step = max(1, chunk // f_block)
+    for f0 in range(0, len(faces), f_block):
+        tri = vertices[faces[f0:f0 + f_block]]                        # (f, 3, 3)
+        for s in range(0, len(points), step):
+            p = points[s:s + step]
+            a = tri[None, :, 0] - p[:, None]
+            b = tri[None, :, 1] - p[:, None]
+            c = tri[None, :, 2] - p[:, None]
+            la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+            num = np.einsum("mfk,mfk->mf", a, np.cross(b, c))
+            den = (la * lb * lc + np.einsum("mfk,mfk->mf", a, b) * lc
+                   + np.einsum("mfk,mfk->mf", b, c) * la + np.einsum("mfk,mfk->mf", c, a) * lb)
+            out[s:s + step] += 2.0 * np.arctan2(num, den).sum(axis=1) / (4.0 * np.pi)
     return out
 
 
@@ -277,32 +304,111 @@ def rigid_fit(src: np.ndarray, dst: np.ndarray):
     return rot, cd - cs @ rot.T
 
 
+class _MaterialSamples:
+    """The material sample points of one body, whose positions are produced on demand for any
+    block of steps and points (so no (T, m, 3) array of all of them need exist).
+
+    Points ``[0, n_surface)`` are barycentric on faces (moved a hair inside the solid where
+    their face bounds one), points ``[n_surface, count)`` the interior lattice carried by the
+    body's best rigid motion from step 0.
+    """
+
+    def __init__(self, body: HazardBody, spacing: float):
+        self.vertices, self.faces = body.vertices, np.asarray(body.faces)
+        self.face_ids, self.weights = surface_samples(body.vertices, body.faces, spacing)
+        self.n_surface = len(self.face_ids)
+        self.sign = None
+        self.distance = 1e-4 * spacing
+        self.inner0 = np.zeros((0, 3))
+        solids = solid_parts(body.vertices[0], body.faces)
+        if not solids.any:
+            return
+        # A closed surface lying exactly on a voxel face (a table top at the grid's floor) would
+        # otherwise mark the free voxel on its far side, and float rounding would do so only at
+        # some points of the face; moving samples a hair inside the solid settles it.
+        self.sign = np.zeros(len(self.faces))
+        for _, fid, s in solids.parts:
+            self.sign[fid] = s
+        self.inner0 = interior_lattice(body.vertices[0], body.faces, spacing, solids)
+        if len(self.inner0):
+            fits = [rigid_fit(body.vertices[0], body.vertices[t]) for t in range(body.steps)]
+            self.rot = np.stack([r for r, _ in fits])
+            self.trans = np.stack([t for _, t in fits])
+
+    @property
+    def count(self) -> int:
+        return self.n_surface + len(self.inner0)
+
+    def positions(self, steps, start: int, stop: int) -> np.ndarray:
+        """Positions (len(steps), stop − start, 3) m of points ``[start, stop)`` at ``steps``."""
+        steps = np.asarray(steps, np.int64)
+        parts = []
+        s0, s1 = min(start, self.n_surface), min(stop, self.n_surface)
+        if s1 > s0:
+            fid = self.face_ids[s0:s1]
+            tri = self.vertices[steps[:, None, None], self.faces[fid][None]]      # (t, p, 3, 3)
+            pts = np.einsum("...mkc,mk->...mc", tri, self.weights[s0:s1])
+            if self.sign is not None:
+                pts = self._nudge(tri, fid, pts)
+            parts.append(pts)
+        i0, i1 = max(start, self.n_surface) - self.n_surface, max(stop, self.n_surface) - self.n_surface
+        if i1 > i0:
+            inner = np.empty((len(steps), i1 - i0, 3))
+            for k, t in enumerate(steps):
+                inner[k] = self.inner0[i0:i1] @ self.rot[t].T + self.trans[t]
+            parts.append(inner)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    def _nudge(self, tri, fid, points):
+        """:func:`_nudge_inward` with per-face signs, on the corners ``tri`` of each point's face."""
+        centroid = tri.mean(axis=2)
+        normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+        length = np.linalg.norm(normal, axis=-1, keepdims=True)
+        unit = np.where(length > 0, normal / np.maximum(length, 1e-300), 0.0)
+        sign = self.sign[fid]
+        unit = unit * sign[None, :, None]
+        moved = sign != 0
+        shift = 1e-6 * (centroid - points) - self.distance * unit
+        return points + shift * moved[None, :, None]
+
+    def blocks(self):
+        """(first step, end step, first point, end point) blocks whose positions, with one step
+        before and after each block (central differences), fit :data:`core.budget.OCCUPANCY_CHUNK_BYTES`."""
+        from .budget import occupancy_blocks
+
+        t_steps = self.vertices.shape[0]
+        s_block, p_block = occupancy_blocks(t_steps, self.count)
+        for p0 in range(0, self.count, p_block):
+            for t0 in range(0, t_steps, s_block):
+                yield t0, min(t0 + s_block, t_steps), p0, min(p0 + p_block, self.count)
+
+
 def hazard_material_points(body: HazardBody, spacing: float):
     """Material sample points of a hazard over the cycle: (T, m, 3) positions in m.
 
     Surface points are barycentric on faces; interior points (closed meshes only) follow the
-    body's best rigid motion from step 0 (exact for rigid links).
+    body's best rigid motion from step 0 (exact for rigid links). (All steps at once; the
+    occupancy itself works in bounded blocks of steps and points.)
     """
-    face_ids, weights = surface_samples(body.vertices, body.faces, spacing)
-    surface = _points_from_barycentric(body.vertices, body.faces, face_ids, weights)
-    solids = solid_parts(body.vertices[0], body.faces)
-    if not solids.any:
-        return surface
-    # A closed surface lying exactly on a voxel face (a table top at the grid's floor) would
-    # otherwise mark the free voxel on its far side, and float rounding would do so only at
-    # some points of the face; moving samples a hair inside the solid settles it.
-    sign = np.zeros(len(body.faces))
-    for _, fid, s in solids.parts:
-        sign[fid] = s
-    surface = _nudge_inward(body.vertices, body.faces, face_ids, surface, 1e-4 * spacing, sign)
-    inner0 = interior_lattice(body.vertices[0], body.faces, spacing, solids)
-    if len(inner0) == 0:
-        return surface
-    inner = np.empty((body.steps, len(inner0), 3))
-    for t in range(body.steps):
-        rot, trans = rigid_fit(body.vertices[0], body.vertices[t])
-        inner[t] = inner0 @ rot.T + trans
-    return np.concatenate([surface, inner], axis=1)
+    samples = _MaterialSamples(body, spacing)
+    return samples.positions(np.arange(body.steps), 0, samples.count)
+
+
+def sample_counts(body: HazardBody, spacing: float) -> tuple:
+    """(surface points, interior lattice points at most) of a body, from its faces' edge
+    lengths at step 0 and its bounding box: counts for :func:`core.budget.peak_bytes`,
+    computed without building any sample (rigid links keep their edge lengths, so step 0 is
+    exact for robot links and tools)."""
+    v0 = np.asarray(body.vertices[0], float)
+    faces = np.asarray(body.faces)
+    longest = _longest_edges(v0[None], faces)
+    n = np.maximum(1, np.ceil(longest / spacing)).astype(np.int64)
+    surface = int(((n + 1) * (n + 2) // 2).sum())
+    if len(v0) == 0:
+        return surface, 0
+    extent = v0.max(axis=0) - v0.min(axis=0)
+    lattice = int(np.prod(np.floor(extent / spacing) + 1))
+    return surface, lattice
 
 
 def static_occupancy(grid: Grid, meshes) -> np.ndarray:
@@ -311,15 +417,21 @@ def static_occupancy(grid: Grid, meshes) -> np.ndarray:
     spacing = grid.voxel_size / 2.0
     for mesh in meshes:
         body = HazardBody(mesh.name, np.asarray(mesh.vertices, float)[None], np.asarray(mesh.faces))
-        pts = hazard_material_points(body, spacing)[0]
-        idx, inside = grid.index_of(pts)
-        idx = idx[inside]
-        occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        samples = _MaterialSamples(body, spacing)
+        for _, _, p0, p1 in samples.blocks():
+            idx, inside = grid.index_of(samples.positions([0], p0, p1)[0])
+            idx = idx[inside]
+            occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
     return occ
 
 
 def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
-    """Hazard occupancy and mean velocity per voxel at every step, plus static occupancy."""
+    """Hazard occupancy and mean velocity per voxel at every step, plus static occupancy.
+
+    Each body's sample points are processed in blocks of steps and points
+    (:meth:`_MaterialSamples.blocks`), so the work space is bounded whatever the mesh size and
+    cycle length; the velocity is the central difference of positions one step before and after.
+    """
     from .progress import report
 
     grid = cell.grid
@@ -331,14 +443,23 @@ def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
     total = len(cell.hazards) + 1
     for b, body in enumerate(cell.hazards):
         report(progress, "occupancy", b, total)
-        pts = hazard_material_points(body, spacing)          # (T, m, 3)
-        vel = hazard_velocities(pts, cell.dt)
-        for t in range(t_steps):
-            idx, inside = grid.index_of(pts[t])
-            flat = np.ravel_multi_index(idx[inside].T, grid.shape)
-            count[t] += np.bincount(flat, minlength=n)
-            for c in range(3):
-                vel_sum[t, :, c] += np.bincount(flat, weights=vel[t, inside, c], minlength=n)
+        samples = _MaterialSamples(body, spacing)
+        for t0, t1, p0, p1 in samples.blocks():
+            if t_steps >= 2:
+                ext = np.arange(t0 - 1, t1 + 1) % t_steps
+                pos = samples.positions(ext, p0, p1)
+                vel = (pos[2:] - pos[:-2]) / (2.0 * cell.dt)          # as hazard_velocities
+                pos = pos[1:-1]
+            else:
+                pos = samples.positions(np.arange(t0, t1), p0, p1)
+                vel = np.zeros_like(pos)
+            for k, t in enumerate(range(t0, t1)):
+                idx, inside = grid.index_of(pos[k])
+                flat = np.ravel_multi_index(idx[inside].T, grid.shape)
+                count[t] += np.bincount(flat, minlength=n)
+                for c in range(3):
+                    vel_sum[t, :, c] += np.bincount(flat, weights=vel[k, inside, c], minlength=n)
+            del pos, vel
     occupied = count > 0
     velocity = np.zeros((t_steps, n, 3), np.float32)
     velocity[occupied] = (vel_sum[occupied] / count[occupied][:, None]).astype(np.float32)
