@@ -367,8 +367,8 @@ def write_outputs(out_dir, files: dict, interrupts=None, label: str = "--out") -
         target.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
         for name, content in files.items():
-            where = staging / name
-            _write_one(where, content)
+            where = target / name                    # named as the user will look for it
+            _write_one(staging / name, content)
         where = target
         _carry_over(target, staging, files)
         _fsync_dir(staging)
@@ -381,9 +381,11 @@ def write_outputs(out_dir, files: dict, interrupts=None, label: str = "--out") -
             _fsync_dir(target.parent)
         return [out / name for name in files]
     except OSError as exc:
-        path = exc.filename or where
+        # Name the file as the user knows it, not the staging folder's temporary name.
+        staged = str(exc.filename or "").startswith(str(target.parent / f".{target.name}.partial-"))
+        path = exc.filename if exc.filename and not staged else where
         raise CellError(f"{label} {out}: could not write {path} ({_oserror(exc)}); nothing was written "
-                        "and the folder is unchanged; free some space or choose another folder") from None
+                        f"({label} is unchanged); free some space or choose another folder") from None
     finally:
         if staging is not None:
             with hold:
