@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import ADDON_REPO, addon_module, ensure_built_zip, locked_wheels
+from .helpers import ADDON_REPO, REPO, addon_module, ensure_built_zip, locked_wheels
 
 
 def _isolate_home() -> str:
@@ -56,7 +56,17 @@ def _import_bpy():
     return bpy, home, ""
 
 
+def _drop_repository_root() -> None:
+    """Blender never has the repository root on ``sys.path``, so neither do these tests (``python -m
+    pytest`` from the root puts it there): ``core`` and ``camplace_addon`` are reachable only as
+    the installed extension's subpackages, where the add-on's relative imports resolve."""
+    root = os.path.realpath(REPO)
+    sys.path[:] = [p for p in sys.path if os.path.realpath(p or os.curdir) != root]
+
+
 bpy, BPY_HOME, _SKIP_REASON = _import_bpy()
+if bpy is not None:
+    _drop_repository_root()
 
 if bpy is None:
 

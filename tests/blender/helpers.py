@@ -5,6 +5,7 @@ No ``bpy`` import at module level: conftest.py must set HOME before Blender is f
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -26,6 +27,23 @@ def manifest() -> dict:
 
 def addon_module() -> str:
     return f"bl_ext.{ADDON_REPO}.{manifest()['id']}"
+
+
+def installed(module: str):
+    """A module of the installed extension, e.g. ``installed("core.pipeline")`` or
+    ``installed("camplace_addon.ops")``: the very objects the registered add-on uses (needs the
+    ``installed_extension`` fixture)."""
+    return importlib.import_module(f"{addon_module()}.{module}")
+
+
+class Installed:
+    """``Installed("core").pipeline`` → :func:`installed` ``("core.pipeline")``."""
+
+    def __init__(self, package: str):
+        self._package = package
+
+    def __getattr__(self, name: str):
+        return installed(f"{self._package}.{name}")
 
 
 def blender_ext_cli() -> Path:

@@ -1,14 +1,18 @@
 """The CamPlace add-on inside Blender (bpy module): import-cell, plan, evaluate, CLI, errors.
 
-Registers the add-on straight from the source tree (``camplace_addon`` and ``core`` as top-level
-packages).  Works on the small 2-joint arm cell (tests/data/arm2_cell.toml: 0.1 m voxels, 12 steps).
+The add-on is the installed extension (``bl_ext.user_default.camplace``, installed from the built
+zip by the ``installed_extension`` fixture), imported the way Blender imports it: its modules and
+the core are reached through that package (``A.cli``, ``C.pipeline``), so classes are the same
+objects the registered add-on uses; the repository root is not on ``sys.path``.  Works on the
+small 2-joint arm cell (tests/data/arm2_cell.toml: 0.1 m voxels, 12 steps).
 """
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,41 +20,38 @@ import pytest
 
 import bpy
 
+from .helpers import Installed
+
 REPO = Path(__file__).resolve().parents[2]
 CELL = REPO / "tests" / "data" / "arm2_cell.toml"
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-import camplace_addon  # noqa: E402
-from camplace_addon import cli, compute, extract, scene_build  # noqa: E402
-from core import cli as core_cli  # noqa: E402
-from core.cellfile import load_cell  # noqa: E402
+A = Installed("camplace_addon")   # A.cli, A.compute, A.extract, A.scene_build, ...
+C = Installed("core")             # C.pipeline, C.cellfile, C.errors, ...
 
 
 @pytest.fixture(scope="module", autouse=True)
-def addon():
-    camplace_addon.register()
-    yield
-    camplace_addon.unregister()
+def addon(installed_extension):
+    """The extension is installed and enabled (registered) for every test of this module."""
+    return installed_extension
 
 
 @pytest.fixture
 def arm2():
     """A fresh scene holding the imported arm2 cell (the conftest resets the file per test)."""
-    compute.clear_cache()
+    A.compute.clear_cache()
     assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
     return bpy.context.scene
 
 
 @pytest.fixture(scope="module")
-def core_plan(tmp_path_factory):
+def core_plan(tmp_path_factory, installed_extension):
+    """The core command line's plan of the arm2 cell (``camplace plan``, the extension's own core)."""
     out = tmp_path_factory.mktemp("core_plan")
-    assert core_cli.main(["plan", str(CELL), "--out", str(out), "--no-cache", "--quiet"]) == 0
+    assert C.cli.main(["plan", str(CELL), "--out", str(out), "--no-cache", "--quiet"]) == 0
     return json.loads((out / "plan.json").read_text()), np.load(out / "importance.npz")
 
 
 def _results():
-    coll = bpy.data.collections.get(scene_build.RESULTS)
+    coll = bpy.data.collections.get(A.scene_build.RESULTS)
     return [] if coll is None else sorted(coll.objects, key=lambda o: o.name)
 
 
@@ -58,20 +59,43 @@ def _snapshot():
     return sorted((o.name, tuple(round(v, 9) for v in o.matrix_world.translation)) for o in bpy.data.objects)
 
 
+def _roles(scene):
+    roles = {}
+    for obj in scene.objects:
+        roles.setdefault(obj.camplace.role, []).append(obj.get("camplace_name"))
+    return roles
+
+
 def core_cell_planner():
-    return load_cell(CELL).planner
+    return C.cellfile.load_cell(CELL).planner
+
+
+def test_the_add_on_is_the_installed_extension(addon):
+    """Relative imports resolve inside the extension package; the source tree is not importable."""
+    assert A.ops.__name__ == f"{addon}.camplace_addon.ops"
+    assert A.compute.pipeline is C.pipeline
+    assert C.pipeline.__file__.startswith(str(Path(bpy.utils.user_resource("EXTENSIONS"))))
+    assert bpy.types.CAMPLACE_OT_plan.__module__ == f"{addon}.camplace_addon.ops"
+    assert importlib.util.find_spec("core") is None
+    assert importlib.util.find_spec("camplace_addon") is None
+    source = "\n".join(p.read_text() for p in (REPO / "camplace_addon").glob("*.py"))
+    assert 'core("' not in source and "import_module" not in source
 
 
 def test_import_cell_creates_objects(arm2):
-    roles = {}
-    for obj in arm2.objects:
-        roles.setdefault(obj.get("camplace_role"), []).append(obj.get("camplace_name"))
-    assert roles["workspace"] == ["Workspace"]
-    assert sorted(roles["hazard"]) == ["arm", "base", "gripper", "post"]
-    assert roles["static"] == ["table"]
-    assert sorted(roles["mount"]) == ["front", "side"]
-    assert roles["access_plane"] == ["front"]
-    assert all(o.name.startswith("CamPlace ") for o in arm2.objects if o.get("camplace_role"))
+    roles = _roles(arm2)
+    assert roles["WORKSPACE"] == ["Workspace"]
+    assert sorted(roles["HAZARD"]) == ["arm", "base", "gripper", "post"]
+    assert roles["STATIC"] == ["table"]
+    assert sorted(roles["MOUNT_VOLUME"]) == ["front", "side"]
+    assert roles["ACCESS_PLANE"] == ["front"]
+    assert all(o.name.startswith("CamPlace ") for o in arm2.objects if o.camplace.role != "NONE")
+    assert not [o.name for o in arm2.objects if any(k.startswith("camplace_role") for k in o.keys())]
+    assert [o.camplace.spacing for o in arm2.objects if o.camplace.role == "MOUNT_VOLUME"] == pytest.approx([0.2, 0.2])
+    assert [o.camplace.l_max for o in arm2.objects if o.camplace.role == "ACCESS_PLANE"] == pytest.approx([1.0])
+    # Scene settings live in scene.camplace, not in custom properties of the scene.
+    assert not [k for k in arm2.keys() if k.startswith("camplace_")]
+    assert arm2.camplace.cell_name == "arm2_cell" and arm2.camplace.time_offset == pytest.approx(0.0)
     assert (arm2.frame_start, arm2.frame_end) == (1, 12)
     assert arm2.render.fps / arm2.render.fps_base == pytest.approx(2.0)
     s = arm2.camplace
@@ -79,8 +103,8 @@ def test_import_cell_creates_objects(arm2):
     assert s.max_cameras == 3 and s.target_coverage == pytest.approx(0.999)
     assert s.memory_limit_gb == pytest.approx(core_cell_planner().memory_limit_gb) and s.threads == 0
     # The keyframed rigid transforms reproduce the core's hazard vertices at every step.
-    core_cell = load_cell(CELL)
-    cell = extract.extract_workcell(bpy.context)
+    core_cell = C.cellfile.load_cell(CELL)
+    cell = A.extract.extract_workcell(bpy.context)
     assert arm2.frame_current == 1
     assert cell.grid == core_cell.grid
     np.testing.assert_allclose(cell.times, core_cell.times, atol=1e-12)
@@ -94,39 +118,61 @@ def test_import_cell_creates_objects(arm2):
 
 def test_extraction_restores_frame(arm2):
     arm2.frame_set(5)
-    extract.extract_workcell(bpy.context)
+    A.extract.extract_workcell(bpy.context)
     assert arm2.frame_current == 5
 
 
-def test_plan_creates_cameras_with_model_fov(arm2):
+def _frame_fov(cam, scene):
+    """(horizontal, vertical) FOV in degrees of a camera's view frame rendered with ``scene``'s settings."""
+    frame = [tuple(v) for v in cam.data.view_frame(scene=scene)]
+    x, y, z = max(abs(v[0]) for v in frame), max(abs(v[1]) for v in frame), abs(frame[0][2])
+    return math.degrees(2 * math.atan(x / z)), math.degrees(2 * math.atan(y / z))
+
+
+def test_plan_keeps_the_users_render_settings_and_the_model_fov(arm2):
+    r = arm2.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = 1920, 1080, 50
+    r.pixel_aspect_x, r.pixel_aspect_y = 1.0, 1.0
     assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y) == \
+        (1920, 1080, 50, 1.0, 1.0)
     cams = _results()
     assert 1 <= len(cams) <= 3
     s = arm2.camplace
     assert s.result_kind == "plan" and len(s.results) == len(cams)
     assert s.coverage >= 0.999 and s.results[-1].coverage == pytest.approx(s.coverage)
-    model = extract.camera_model_from(s)
+    model = A.extract.camera_model_from(s)
+    assert (model.hfov_deg, model.vfov_deg, model.width, model.height) == (87.0, 58.0, 640, 480)   # D435 depth
+    # An image with the model's aspect tan(h/2) : tan(v/2) (the D435's 640 × 480 pixels are not
+    # square): a scene of the test's own, the user's is not touched.
+    probe = bpy.data.scenes.new("fov probe")
+    probe.render.resolution_x, probe.render.resolution_y = model.width, model.height
+    ratio = model.tan_half_v / model.tan_half_h * model.width / model.height     # pixel aspect y / x
+    probe.render.pixel_aspect_x, probe.render.pixel_aspect_y = (1.0, ratio) if ratio >= 1 else (1.0 / ratio, 1.0)
     for cam in cams:
         assert cam.type == "CAMERA" and cam.rotation_mode == "QUATERNION" and cam.name.startswith("CamPlace ")
-        frame = [tuple(v) for v in cam.data.view_frame(scene=arm2)]
-        x = max(abs(v[0]) for v in frame)
-        y = max(abs(v[1]) for v in frame)
-        z = abs(frame[0][2])
-        assert math.degrees(2 * math.atan(x / z)) == pytest.approx(model.hfov_deg, abs=1e-4)
-        assert math.degrees(2 * math.atan(y / z)) == pytest.approx(model.vfov_deg, abs=1e-4)
+        assert cam.data.sensor_fit == "HORIZONTAL"
+        h, v = _frame_fov(cam, probe)
+        assert h == pytest.approx(87.0, abs=1e-4) and v == pytest.approx(58.0, abs=1e-4)
+        # At the user's 16:9 the horizontal FOV is still exact, the vertical one follows the image.
+        h, v = _frame_fov(cam, arm2)
+        assert h == pytest.approx(87.0, abs=1e-4)
+        assert math.tan(math.radians(v) / 2) == pytest.approx(math.tan(math.radians(87.0) / 2) * 1080 / 1920, rel=1e-5)
+        assert list(cam["camplace_fov_deg"]) == [87.0, 58.0] and list(cam["camplace_resolution"]) == [640, 480]
 
 
 def test_replan_replaces_only_camplace_objects(arm2):
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     first = [o.name for o in _results()]
     user = bpy.data.objects.new("My Marker", None)
-    bpy.data.collections[scene_build.RESULTS].objects.link(user)
+    bpy.data.collections[A.scene_build.RESULTS].objects.link(user)
     arm2.camplace.max_cameras = 1
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     names = [o.name for o in _results()]
     assert "My Marker" in names
     assert len([n for n in names if n != "My Marker"]) == 1 and names[0] == first[0]
-    assert compute.stats["hits"] >= 1   # the second plan reused the session's prepared state
+    assert A.compute.CACHE.hits >= 1   # the second plan reused the session's prepared state
+    assert isinstance(A.compute.CACHE, C.cache.MemoryCache)
 
 
 def test_blender_plan_matches_core_cli(arm2, core_plan, tmp_path):
@@ -134,7 +180,7 @@ def test_blender_plan_matches_core_cli(arm2, core_plan, tmp_path):
     blend = tmp_path / "arm2.blend"
     assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
     out = tmp_path / "out"
-    assert cli.main(["plan", "--out", str(out)]) == 0
+    assert A.cli.main(["plan", "--out", str(out)]) == 0
     got = json.loads((out / "plan.json").read_text())
     npz = np.load(out / "importance.npz")
     assert got["format"] == "camplace.plan/1" and got["cell"]["source"] == f"blender:{blend}"
@@ -165,18 +211,18 @@ def test_evaluate_selected_cameras(arm2):
     assert s.coverage == pytest.approx(planned, abs=1e-6)
 
 
-@pytest.mark.parametrize("role", ["hazard", "mount"])
+@pytest.mark.parametrize("role", ["HAZARD", "MOUNT_VOLUME"])
 def test_bad_input_reported_scene_unchanged(arm2, role):
     for obj in list(arm2.objects):
-        if obj.get("camplace_role") == role:
+        if obj.camplace.role == role:
             bpy.data.objects.remove(obj, do_unlink=True)
     arm2.frame_set(4)
     before = _snapshot()
-    with pytest.raises(RuntimeError, match="no hazard" if role == "hazard" else "no mount volume") as info:
+    with pytest.raises(RuntimeError, match="no hazard" if role == "HAZARD" else "no mount volume") as info:
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value)
     assert _snapshot() == before and arm2.frame_current == 4
-    assert bpy.data.collections.get(scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
 
 
 def test_further_classification_functions_round_trip(tmp_path):
@@ -186,66 +232,180 @@ def test_further_classification_functions_round_trip(tmp_path):
     assert bpy.ops.camplace.import_cell(filepath=str(cell_file)) == {"FINISHED"}
     s = bpy.context.scene.camplace
     assert [(f.name, f.weight) for f in s.functions] == [("impact_energy", 0.5)]
-    assert extract.extract_workcell(bpy.context).importance == load_cell(cell_file).importance
+    assert A.extract.extract_workcell(bpy.context).importance == C.cellfile.load_cell(cell_file).importance
     s.functions[0].params = "{not json"
-    with pytest.raises(Exception, match="not a JSON object"):
-        extract.extract_workcell(bpy.context)
+    with pytest.raises(C.errors.CellError, match="not a JSON object"):
+        A.extract.extract_workcell(bpy.context)
     s.functions[0].params = "{}"
     s.functions[0].name = "heat"
-    with pytest.raises(Exception, match="'heat' is not registered"):
-        extract.extract_workcell(bpy.context)
+    with pytest.raises(C.errors.CellError, match="'heat' is not registered"):
+        A.extract.extract_workcell(bpy.context)
     assert bpy.ops.camplace.function_remove(index=0) == {"FINISHED"}
     assert bpy.ops.camplace.function_add() == {"FINISHED"} and len(s.functions) == 1
 
 
 def test_memory_limit_refuses_with_the_estimate(arm2):
-    compute.clear_cache()      # a session-cached plan state would not allocate anything new
+    A.compute.clear_cache()      # a session-cached plan state would not allocate anything new
     arm2.camplace.memory_limit_gb = 0.001
     before = _snapshot()
     with pytest.raises(RuntimeError, match="above the memory limit of 0.001 GB") as info:
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value)
     assert _snapshot() == before
-    assert bpy.data.collections.get(scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
+
+
+# --------------------------------------------------------------------------------------------
+# a failed or cancelled run leaves the user's scene as it was (issue 8)
+
+def _user_state(scene):
+    """Everything a run must not change: objects (role, world matrix, data, visibility), datablocks,
+    the scene camera, render settings, frame and the results list."""
+    r = scene.render
+    objs = sorted((o.name, o.camplace.role, tuple(round(v, 9) for row in o.matrix_world for v in row),
+                   o.data.name if o.data else None, o.hide_viewport, o.hide_render,
+                   tuple(c.name for c in o.users_collection)) for o in bpy.data.objects)
+    results = [(i.camera, round(i.gain, 9), round(i.coverage, 9)) for i in scene.camplace.results]
+    return (objs, sorted(bpy.data.cameras.keys()), sorted(bpy.data.meshes.keys()), sorted(bpy.data.collections.keys()),
+            scene.camera.name if scene.camera else None,
+            (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y, r.engine,
+             r.filepath), scene.frame_current, scene.camplace.result_kind, round(scene.camplace.coverage, 9), results)
+
+
+def _assert_unchanged(scene, before):
+    after = _user_state(scene)
+    assert len(after[0]) == len(before[0])
+    for a, b in zip(after[0], before[0]):
+        assert a == b
+    assert after[1:] == before[1:]
+
+
+@pytest.fixture
+def planned(arm2):
+    """arm2 with an earlier plan result, a user camera as the scene camera and user render settings."""
+    bpy.data.objects.remove(bpy.data.objects["Cube"])
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert len(_results()) == 3
+    arm2.camera = bpy.data.objects["Camera"]
+    arm2.render.resolution_x, arm2.render.resolution_y, arm2.render.pixel_aspect_y = 1280, 720, 1.25
+    arm2.frame_set(5)
+    return arm2
+
+
+def test_cancelled_plan_leaves_the_scene_and_earlier_result_unchanged(planned, monkeypatch, capfd):
+    planned.camplace.max_cameras = 2        # a finished run would replace the 3 cameras by 2
+    A.compute.clear_cache()                 # so the run computes everything again
+    before = _user_state(planned)
+    stages = []
+    original = A.compute.Job.progress
+
+    def progress(job, stage, done, total):  # Esc pressed once the first camera is chosen
+        stages.append(stage)
+        if stage == "greedy selection" and done >= 1:
+            job.cancel()
+        return original(job, stage, done, total)
+
+    monkeypatch.setattr(A.compute.Job, "progress", progress)
+    capfd.readouterr()
+    assert bpy.ops.camplace.plan() == {"CANCELLED"}
+    assert "cancelled; the scene is unchanged" in capfd.readouterr().out
+    assert "occupancy" in stages and stages[-1] == "greedy selection"    # it was stopped mid-run
+    _assert_unchanged(planned, before)
+
+
+@pytest.mark.parametrize("where", ["out_of_range", "inside_table"])
+def test_failed_plan_keeps_the_earlier_result_and_says_why(planned, where):
+    """A CellError from the run (a mount volume beyond the far limit) or a plan that finds no camera
+    (every candidate inside the table): reported in words, earlier result kept."""
+    for obj in planned.objects:
+        if obj.camplace.role == "MOUNT_VOLUME":
+            if where == "out_of_range":
+                obj.location.y -= 30.0
+            else:
+                obj.location, obj.scale = (0.0, 0.0, 0.1), (0.4, 0.4, 0.04)   # table: z 0 … 0.2, |x|, |y| ≤ 0.6
+    bpy.context.view_layer.update()   # matrix_world of the moved objects
+    before = _user_state(planned)
+    want = "beyond the camera's far limit" if where == "out_of_range" else \
+        "no candidate camera position sees any voxel.*mount volume inside an obstacle.*earlier result is kept"
+    with pytest.raises(RuntimeError, match=want) as info:
+        bpy.ops.camplace.plan()
+    assert "Traceback" not in str(info.value) and "internal error" not in str(info.value)
+    assert len(str(info.value).strip().splitlines()) == 1
+    _assert_unchanged(planned, before)
+
+
+def test_cli_plan_without_camera_keeps_the_earlier_result(planned, tmp_path, capsys):
+    for obj in planned.objects:
+        if obj.camplace.role == "MOUNT_VOLUME":
+            obj.location, obj.scale = (0.0, 0.0, 0.1), (0.4, 0.4, 0.04)
+    blend = tmp_path / "cell.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    saved = tmp_path / "saved.blend"
+    assert A.cli.main(["plan", "--out", str(tmp_path / "out"), "--save", str(saved)]) == 0
+    assert json.loads((tmp_path / "out" / "plan.json").read_text())["cameras"] == []   # as `camplace plan` writes it
+    assert "no candidate camera position sees any voxel" in capsys.readouterr().err
+    assert bpy.ops.wm.open_mainfile(filepath=str(saved)) == {"FINISHED"}
+    assert len(_results()) == 3
 
 
 def test_cli_empty_scene_fails_clearly(tmp_path, capsys):
     assert bpy.data.filepath == ""
-    assert cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
+    assert A.cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
     assert "no .blend file is loaded" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     blend = tmp_path / "empty.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    assert cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
+    assert A.cli.main(["plan", "--out", str(tmp_path / "out")]) == 2
     assert "no CamPlace workspace" in capsys.readouterr().err
 
 
 def test_cli_import_cell_then_plan_and_evaluate(tmp_path):
     blend = tmp_path / "arm2.blend"
-    assert cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
+    assert A.cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     # A new file starts empty: no factory cube hiding the cell.
     assert not {"Cube", "Light", "Camera"} & set(bpy.data.objects.keys())
     out = tmp_path / "plan"
     saved = tmp_path / "planned.blend"
-    assert cli.main(["plan", "--max-cameras", "2", "--out", str(out), "--save", str(saved)]) == 0
+    assert A.cli.main(["plan", "--max-cameras", "2", "--optimizer", "paper-greedy", "--out", str(out),
+                       "--save", str(saved)]) == 0
     doc = json.loads((out / "plan.json").read_text())
-    assert len(doc["cameras"]) <= 2 and saved.is_file()
-    assert cli.main(["evaluate", "--cameras", str(out / "plan.json"), "--out", str(tmp_path / "ev")]) == 0
+    assert 1 <= len(doc["cameras"]) <= 2 and saved.is_file() and doc["stop_reason"] in ("target", "max_cameras")
+    assert A.cli.main(["evaluate", "--cameras", str(out / "plan.json"), "--out", str(tmp_path / "ev")]) == 0
     ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
     assert ev["coverage"] == pytest.approx(doc["coverage"], abs=1e-6)
 
 
 def test_threaded_job_progress_and_cancel(arm2):
-    cell = extract.extract_workcell(bpy.context)
-    job = compute.Job(lambda progress: compute.run_plan(cell, progress)).start().join(300)
+    cell = A.extract.extract_workcell(bpy.context)
+    job = A.compute.Job(functools.partial(A.compute.plan, cell, "paper-greedy")).start().join(300)
     assert job.done and job.error is None and job.fraction > 0
-    compute.clear_cache()
-    job = compute.Job(lambda progress: compute.run_plan(cell, progress))
+    assert isinstance(job.result, C.pipeline.PlanRun) and len(job.result.plan.cameras) >= 1
+    A.compute.clear_cache()
+    job = A.compute.Job(functools.partial(A.compute.plan, cell, "paper-greedy"))
     job.cancel()
     job.start().join(300)
-    from core.errors import Cancelled
-    assert isinstance(job.error, Cancelled)
+    assert isinstance(job.error, C.errors.Cancelled)
+
+
+@pytest.mark.parametrize("op", ["plan", "compute_importance", "evaluate"])
+def test_operators_bind_their_work_on_the_main_thread(arm2, op):
+    """The worker gets a module function with its inputs bound — never the operator or bpy."""
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in _results())
+    cls = getattr(bpy.types, f"CAMPLACE_OT_{op}")
+    assert {"REGISTER", "UNDO"} <= set(cls.bl_options)    # one undo step when it changes the scene
+    fn = cls.bind(None, bpy.context)                      # no operator state is needed (or captured)
+    assert isinstance(fn, functools.partial) and fn.func.__module__ in (A.compute.__name__, A.ops.__name__)
+    assert not any(isinstance(v, bpy.types.bpy_struct) for v in fn.args + tuple(fn.keywords.values()))
+    job = A.compute.Job(fn).start().join(300)
+    assert job.error is None, job.error
+
+
+def test_render_operator_is_no_undo_step():
+    """Rendering leaves the scene as it was (checked by the image tests), so it adds no undo step."""
+    assert "UNDO" not in bpy.types.CAMPLACE_OT_render.bl_options
 
 
 def test_compute_importance_objects_follow_timeline(arm2, core_plan):
@@ -254,8 +414,7 @@ def test_compute_importance_objects_follow_timeline(arm2, core_plan):
     coll = bpy.data.collections["CamPlace Importance"]
     objs = sorted(coll.objects, key=lambda o: o["camplace_step"])
     assert len(objs) == 12
-    from core.planner import importance_for
-    imp = importance_for(compute.prepared_for(extract.extract_workcell(bpy.context)))
+    imp = A.compute.importance(A.extract.extract_workcell(bpy.context))
     for t, obj in enumerate(objs):
         assert len(obj.data.vertices) == 8 * int((imp.importance[t] > 0).sum()) > 0
         assert len(obj.data.polygons) == 6 * int((imp.importance[t] > 0).sum())
@@ -275,16 +434,55 @@ def test_compute_importance_objects_follow_timeline(arm2, core_plan):
 
 def test_helper_operators_create_and_tag_objects():
     scene = bpy.context.scene
-    for op, role in ((bpy.ops.camplace.add_workspace, "workspace"), (bpy.ops.camplace.add_mount_volume, "mount"),
-                     (bpy.ops.camplace.add_access_plane, "access_plane"), (bpy.ops.camplace.add_worker_zone, "worker_zone")):
+    for op, role in ((bpy.ops.camplace.add_workspace, "WORKSPACE"), (bpy.ops.camplace.add_mount_volume, "MOUNT_VOLUME"),
+                     (bpy.ops.camplace.add_access_plane, "ACCESS_PLANE"), (bpy.ops.camplace.add_worker_zone, "WORKER_ZONE")):
         assert op() == {"FINISHED"}
-        made = [o for o in scene.objects if o.get("camplace_role") == role]
+        made = [o for o in scene.objects if o.camplace.role == role]
         assert len(made) == 1 and made[0].name.startswith("CamPlace ") and made[0].display_type == "WIRE"
     cube = scene.objects["Cube"]
     for obj in bpy.context.view_layer.objects:
         obj.select_set(obj is cube)
-    assert bpy.ops.camplace.mark_hazard() == {"FINISHED"} and cube["camplace_role"] == "hazard"
-    assert bpy.ops.camplace.mark_static() == {"FINISHED"} and cube["camplace_role"] == "static"
+    assert bpy.ops.camplace.mark_hazard() == {"FINISHED"} and cube.camplace.role == "HAZARD"
+    assert bpy.ops.camplace.mark_static() == {"FINISHED"} and cube.camplace.role == "STATIC"
+
+
+def test_role_is_an_enum_a_typo_is_refused():
+    cube = bpy.context.scene.objects["Cube"]
+    assert cube.camplace.role == "NONE"
+    with pytest.raises(TypeError, match="HAZZARD"):
+        cube.camplace.role = "HAZZARD"
+    assert {i.identifier for i in cube.camplace.bl_rna.properties["role"].enum_items} >= {
+        "NONE", "WORKSPACE", "HAZARD", "STATIC", "MOUNT_VOLUME", "ACCESS_PLANE", "WORKER_ZONE", "ROBOT"}
+
+
+def test_old_files_with_the_custom_property_role_are_migrated(arm2, tmp_path):
+    """A file of an older version: roles as text custom properties, scene settings as scene properties."""
+    old = {}
+    for obj in arm2.objects:
+        if obj.camplace.role != "NONE":
+            text = {"MOUNT_VOLUME": "mount"}.get(obj.camplace.role, obj.camplace.role.lower())
+            obj.camplace.role = "NONE"
+            obj["camplace_role"] = text
+            old[obj.name] = text
+    mount = next(o for o in arm2.objects if o.get("camplace_role") == "mount").name
+    bpy.data.objects[mount]["camplace_spacing"] = 0.25
+    arm2["camplace_time_offset"], arm2["camplace_cell_name"] = 1.5, "old cell"
+    arm2.objects["Cube"]["camplace_role"] = "hazzard"     # a typo of the old free text
+    blend = tmp_path / "old.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+    scene = bpy.context.scene
+    roles = _roles(scene)
+    assert sorted(roles["HAZARD"]) == ["arm", "base", "gripper", "post"] and roles["MOUNT_VOLUME"]
+    assert all("camplace_role" not in bpy.data.objects[name] for name in old)
+    assert bpy.data.objects[mount].camplace.spacing == pytest.approx(0.25)
+    assert (scene.camplace.time_offset, scene.camplace.cell_name) == (1.5, "old cell")
+    assert "camplace_time_offset" not in scene.keys()
+    # The typo is kept (nothing is guessed) and a plan names it.
+    assert scene.objects["Cube"]["camplace_role"] == "hazzard" and scene.objects["Cube"].camplace.role == "NONE"
+    with pytest.raises(RuntimeError, match="'Cube': custom property camplace_role = 'hazzard' is not a CamPlace role"):
+        bpy.ops.camplace.plan()
+    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
 
 
 def test_hand_built_scene_plans():
@@ -294,14 +492,14 @@ def test_hand_built_scene_plans():
     scene.frame_start, scene.frame_end = 1, 8
     cube = scene.objects["Cube"]
     cube.scale = (0.2, 0.2, 0.2)
-    cube["camplace_role"] = "hazard"
+    cube.camplace.role = "HAZARD"
     for f, x in ((1, -0.5), (5, 0.5), (9, -0.5)):
         cube.location = (x, 0.0, 0.5)
         cube.keyframe_insert("location", frame=f)
     scene.frame_set(1)
-    ws = scene_build.box_object(scene, "Workspace", "workspace", (-1.2, -1.2, 0.0), (1.2, 1.2, 1.2))
-    scene_build.box_object(scene, "Mount", "mount", (-0.5, -2.0, 1.5), (0.5, -1.8, 1.6))
-    cell = extract.extract_workcell(bpy.context)
+    ws = A.scene_build.box_object(scene, "Workspace", "WORKSPACE", (-1.2, -1.2, 0.0), (1.2, 1.2, 1.2))
+    A.scene_build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -2.0, 1.5), (0.5, -1.8, 1.6))
+    cell = A.extract.extract_workcell(bpy.context)
     assert cell.steps == 4 and cell.period == pytest.approx(8 / 24) and ws.name == "CamPlace Workspace"
     np.testing.assert_allclose(cell.hazards[0].vertices[:, :, 0].mean(axis=1), [-0.5, 0.0, 0.5, 0.0], atol=1e-6)
     assert bpy.ops.camplace.plan() == {"FINISHED"}
@@ -311,27 +509,25 @@ def test_hand_built_scene_plans():
 def test_topology_change_is_a_clear_error():
     scene = bpy.context.scene
     cube = scene.objects["Cube"]
-    cube["camplace_role"] = "hazard"
+    cube.camplace.role = "HAZARD"
     mod = cube.modifiers.new("sub", "SUBSURF")
     mod.levels = 0
     mod.keyframe_insert("levels", frame=1)
     mod.levels = 1
     mod.keyframe_insert("levels", frame=100)
-    scene_build.box_object(scene, "Workspace", "workspace", (-2, -2, -2), (2, 2, 2))
-    scene_build.box_object(scene, "Mount", "mount", (-0.5, -3.0, 1.5), (0.5, -2.8, 1.6))
+    A.scene_build.box_object(scene, "Workspace", "WORKSPACE", (-2, -2, -2), (2, 2, 2))
+    A.scene_build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -3.0, 1.5), (0.5, -2.8, 1.6))
     scene.camplace.steps = 4
-    with pytest.raises(Exception, match="topology changes"):
-        extract.extract_workcell(bpy.context)
+    with pytest.raises(C.errors.CellError, match="topology changes"):
+        A.extract.extract_workcell(bpy.context)
     assert scene.frame_current == 1
 
 
 def test_active_robot_with_a_plain_active_object():
     """The Robot panel draws with an ordinary object active (seen failing in Blender 4.3's GUI)."""
-    from camplace_addon import robot
-
     bpy.ops.mesh.primitive_cube_add()
     assert bpy.context.active_object.get("camplace_robot") is None
-    assert robot.active_root(bpy.context) is None
+    assert A.robot.active_root(bpy.context) is None
 
 
 def test_panel_icons_exist():
@@ -364,6 +560,22 @@ def _image_pixels(path):
     return size, px
 
 
+def _green_red(px):
+    """Counts of clearly green and clearly red pixels."""
+    rgb = px[..., :3].reshape(-1, 3)
+    green = (rgb[:, 1] > rgb[:, 0] + 0.2) & (rgb[:, 1] > rgb[:, 2] + 0.2)
+    red = (rgb[:, 0] > rgb[:, 1] + 0.2) & (rgb[:, 0] > rgb[:, 2] + 0.2)
+    return int(green.sum()), int(red.sum())
+
+
+def _step_coverage(scene, cams):
+    """(seen, unseen) counts of the voxels with importance > 0 at the current frame's step."""
+    poses, names = A.ops.camera_poses(cams)
+    step = A.render._step_of_frame(scene)
+    _, seen = A.compute.coverage_voxels(A.extract.extract_workcell(bpy.context), poses, names, step)
+    return int(seen.sum()), int((~seen).sum())
+
+
 @pytest.mark.parametrize("view", ["importance", "coverage"])
 def test_render_image_after_plan(arm2, tmp_path, view):
     bpy.data.objects.remove(bpy.data.objects["Cube"])   # the factory cube would hide the cell
@@ -375,10 +587,52 @@ def test_render_image_after_plan(arm2, tmp_path, view):
     assert out.is_file()
     size, px = _image_pixels(out)
     assert size == (160, 90) and float(px[..., :3].std()) > 0
-    if view == "coverage":   # the plan covers everything: green voxels, no red ones
-        rgb = px[..., :3].reshape(-1, 3)
-        assert ((rgb[:, 1] > rgb[:, 0] + 0.2) & (rgb[:, 1] > rgb[:, 2] + 0.2)).any()
+    if view == "coverage":
+        # The plan sees every voxel that matters at this step: green voxels, no red ones.
+        seen, unseen = _step_coverage(arm2, _results())
+        assert seen > 0 and unseen == 0
+        green, red = _green_red(px)
+        assert green > 100 and red == 0, (green, red)
     assert _scene_state(arm2) == before
+
+
+def test_render_coverage_shows_unseen_voxels_red(arm2, tmp_path):
+    """The converse of "no red ones" (so that check can fail): a result camera beyond its far limit
+    sees nothing, and every voxel is drawn red."""
+    bpy.data.objects.remove(bpy.data.objects["Cube"])
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    for cam in _results()[1:]:
+        bpy.data.objects.remove(cam)
+    _results()[0].location.y -= 20.0
+    arm2.frame_set(4)
+    seen, unseen = _step_coverage(arm2, _results())
+    assert seen == 0 and unseen > 0
+    out = tmp_path / "none.png"
+    assert bpy.ops.camplace.render(filepath=str(out), view="coverage", width=160, height=90) == {"FINISHED"}
+    green, red = _green_red(_image_pixels(out)[1])
+    assert green == 0 and red > 100, (green, red)
+
+
+def test_render_output_file_is_a_new_png_beside_the_blend(arm2, tmp_path):
+    blend = tmp_path / "cell.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert A.render.default_image_path("importance") == str(tmp_path / "cell_importance.png")
+    (tmp_path / "cell_importance.png").write_bytes(b"taken")
+    assert A.render.default_image_path("importance") == str(tmp_path / "cell_importance_2.png")
+    assert A.render.CAMPLACE_OT_render.filename_ext == ".png" and A.render.CAMPLACE_OT_render.check_extension
+    # An existing file that is not a PNG is never written over: a .png name is refused, the
+    # .blend's own name gets ".png" added (as ExportHelper's check_extension does in the browser).
+    size = blend.stat().st_size
+    with pytest.raises(RuntimeError, match="exists and is not a PNG image; refusing to write over it"):
+        bpy.ops.camplace.render(filepath=str(tmp_path / "cell_importance.png"), view="importance", width=16, height=16)
+    assert bpy.ops.camplace.render(filepath=str(blend), view="importance", width=16, height=16) == {"FINISHED"}
+    assert (tmp_path / "cell.blend.png").is_file()
+    assert blend.stat().st_size == size and (tmp_path / "cell_importance.png").read_bytes() == b"taken"
+    # A name without the extension gets it; an existing PNG may be replaced.
+    assert bpy.ops.camplace.render(filepath=str(tmp_path / "pic"), view="importance", width=16, height=16) == {"FINISHED"}
+    assert (tmp_path / "pic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert bpy.ops.camplace.render(filepath=str(tmp_path / "pic.png"), view="importance", width=24, height=16) == {"FINISHED"}
+    assert _image_pixels(tmp_path / "pic.png")[0] == (24, 16)
 
 
 def test_render_uses_existing_importance_objects_and_named_camera(arm2, tmp_path):
@@ -393,17 +647,23 @@ def test_render_uses_existing_importance_objects_and_named_camera(arm2, tmp_path
 
 def test_cli_render(tmp_path, capsys):
     blend = tmp_path / "arm2.blend"
-    assert cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
+    assert A.cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     scene = bpy.context.scene
     before = _scene_state(scene)
     out = tmp_path / "img.png"
-    assert cli.main(["render", "--out", str(out), "--resolution", "120x80"]) == 0
+    assert A.cli.main(["render", "--out", str(out), "--resolution", "120x80"]) == 0
     assert _image_pixels(out)[0] == (120, 80) and _scene_state(scene) == before
     # coverage needs result cameras: a clear error, no file
-    assert cli.main(["render", "--out", str(tmp_path / "c.png"), "--view", "coverage", "--resolution", "120x80"]) == 2
+    assert A.cli.main(["render", "--out", str(tmp_path / "c.png"), "--view", "coverage", "--resolution", "120x80"]) == 2
     assert "plan first" in capsys.readouterr().err and not (tmp_path / "c.png").exists()
-    assert cli.main(["render", "--out", str(out), "--resolution", "big"]) == 2
+    assert A.cli.main(["render", "--out", str(out), "--resolution", "big"]) == 2
+    capsys.readouterr()
+    # never over a file that is not a PNG: exit 2, one line, the file intact
+    size = blend.stat().st_size
+    assert A.cli.main(["render", "--out", str(blend), "--resolution", "120x80"]) == 2
+    err = capsys.readouterr().err
+    assert "is not a PNG image" in err and len(err.strip().splitlines()) == 1 and blend.stat().st_size == size
     assert _scene_state(scene) == before
 
 
@@ -414,7 +674,7 @@ URDF = REPO / "tests" / "data" / "arm2.urdf"
 
 
 def test_import_urdf_waypoints_animation_and_plan():
-    from core import robot as core_robot
+    core_robot = C.robot
     scene = bpy.context.scene
     bpy.data.objects.remove(bpy.data.objects["Cube"])
     scene.frame_start, scene.frame_end = 1, 12
@@ -422,7 +682,8 @@ def test_import_urdf_waypoints_animation_and_plan():
     root = bpy.data.objects["CamPlace Robot arm2"]
     links = {o["camplace_link"]: o for o in bpy.data.objects if "camplace_link" in o}
     assert sorted(links) == ["arm", "base", "post"]
-    assert all(o["camplace_role"] == "hazard" and o.parent is None for o in links.values())
+    assert all(o.camplace.role == "HAZARD" and o.parent is None for o in links.values())
+    assert root.camplace.role == "ROBOT"
     assert list(root["camplace_joints"]) == ["pan", "lift"]
     assert root.id_properties_ui("lift").as_dict()["max"] == pytest.approx(math.degrees(1.6))
     robot = core_robot.load_urdf(URDF)
@@ -462,9 +723,9 @@ def test_import_urdf_waypoints_animation_and_plan():
     assert bpy.ops.camplace.add_workspace() == {"FINISHED"}
     scene.cursor.location = (0.0, -1.2, 1.2)
     assert bpy.ops.camplace.add_mount_volume() == {"FINISHED"}
-    cell = extract.extract_workcell(bpy.context)
+    cell = A.extract.extract_workcell(bpy.context)
     assert sorted(h.name for h in cell.hazards) == ["arm2 arm", "arm2 base", "arm2 post"]
-    compute.clear_cache()
+    A.compute.clear_cache()
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     assert len(_results()) >= 1 and scene.camplace.coverage > 0
 
@@ -484,7 +745,7 @@ def test_import_urdf_errors_leave_scene_unchanged(tmp_path, bad):
 
 
 def test_importance_colour_scale():
-    shade = scene_build.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
+    shade = A.colours.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
     np.testing.assert_allclose(shade, [0.0, 0.25, 0.5, 1.0])
-    rgba = scene_build.importance_colours(np.array([0.0, 0.5, 1.0]))
+    rgba = A.colours.importance_colours(np.array([0.0, 0.5, 1.0]))
     np.testing.assert_allclose(rgba[:, :3], [[1, 1, 1], [0, 1, 0], [1, 0, 0]])   # white → green → red

@@ -9,8 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import math
+
 import addon_utils
 import bpy
+import pytest
 
 
 def extension_site_packages() -> Path:
@@ -30,30 +33,44 @@ def test_installed_and_enabled(installed_extension, bpy_home):
     assert not (package / "wheels").exists() or not any((package / "wheels").glob("*win_amd64*"))
 
 
+# The documented defaults (docs/blender_addon.md, the cell format's defaults): values, not the
+# property's own default compared with itself.
+DEFAULTS = {"voxel_size": 0.05, "steps": 24, "l_d": 0.2, "l_v": 0.4, "w_d": 1.0, "w_v": 1.0, "access_l_max": 1.5,
+            "camera_preset": "d435-depth", "width": 640, "height": 480, "near": 0.105, "far": 10.0,
+            "candidate_spacing": 0.05, "max_cameras": 3, "target_coverage": 0.999, "memory_limit_gb": 8.0,
+            "threads": 0, "visibility": "embree", "optimizer": "paper-greedy", "result_kind": "", "time_offset": 0.0}
+
+
 def test_settings_registered_with_defaults(installed_extension):
     settings = bpy.context.scene.camplace
     assert type(settings).__name__ == "CamPlaceSettings"
+    for name, want in DEFAULTS.items():
+        got = getattr(settings, name)
+        assert got == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), name
+    assert math.degrees(settings.hfov) == pytest.approx(87.0, abs=1e-4)
+    assert math.degrees(settings.vfov) == pytest.approx(58.0, abs=1e-4)
+    assert len(settings.functions) == 0 and len(settings.results) == 0 and len(settings.waypoints) == 0
     rna = type(settings).bl_rna.properties
-    assert abs(settings.voxel_size - rna["voxel_size"].default) < 1e-6
-    assert settings.max_cameras == rna["max_cameras"].default
-    assert rna["voxel_size"].unit == "LENGTH"
-    assert rna["voxel_size"].hard_min > 0
-    assert rna["max_cameras"].hard_min >= 1
+    assert rna["voxel_size"].unit == "LENGTH" and rna["hfov"].subtype == "ANGLE"
+    assert rna["voxel_size"].hard_min == pytest.approx(0.005)
+    assert rna["max_cameras"].hard_min == 1 and rna["max_cameras"].hard_max == 64
+    assert bpy.context.scene.objects["Cube"].camplace.role == "NONE"
 
 
 def test_settings_are_saved_in_the_blend_file(installed_extension, tmp_path):
-    rna = type(bpy.context.scene.camplace).bl_rna.properties
-    voxel = rna["voxel_size"].default * 2.5
-    cameras = rna["max_cameras"].default + 3
+    voxel, cameras = 0.125, 6
     bpy.context.scene.camplace.voxel_size = voxel
     bpy.context.scene.camplace.max_cameras = cameras
+    bpy.context.scene.objects["Cube"].camplace.role = "STATIC"
     path = tmp_path / "cell.blend"
     assert bpy.ops.wm.save_as_mainfile(filepath=str(path)) == {"FINISHED"}
     bpy.ops.wm.read_homefile(app_template="")
-    assert bpy.context.scene.camplace.max_cameras == rna["max_cameras"].default
+    assert bpy.context.scene.camplace.max_cameras == 3
+    assert bpy.context.scene.camplace.voxel_size == pytest.approx(0.05)
     assert bpy.ops.wm.open_mainfile(filepath=str(path)) == {"FINISHED"}
     assert abs(bpy.context.scene.camplace.voxel_size - voxel) < 1e-6
     assert bpy.context.scene.camplace.max_cameras == cameras
+    assert bpy.context.scene.objects["Cube"].camplace.role == "STATIC"
 
 
 def test_sidebar_panel_registered(installed_extension):
@@ -67,13 +84,16 @@ def test_disable_then_enable_unregisters_cleanly(installed_extension):
     addon_utils.disable(installed_extension, default_set=True)
     try:
         assert not hasattr(bpy.types.Scene, "camplace")
+        assert not hasattr(bpy.types.Object, "camplace")
         assert not hasattr(bpy.types, "CAMPLACE_PT_main")
+        assert not any(getattr(h, "__module__", "").startswith(installed_extension) for h in bpy.app.handlers.load_post)
         assert addon_utils.check(installed_extension) == (False, False)
     finally:
         addon_utils.enable(installed_extension, default_set=True)
     assert addon_utils.check(installed_extension) == (True, True)
     settings = bpy.context.scene.camplace
-    assert settings.max_cameras == type(settings).bl_rna.properties["max_cameras"].default
+    assert settings.max_cameras == 3 and settings.voxel_size == pytest.approx(0.05)
+    assert hasattr(bpy.types.Object, "camplace") and hasattr(bpy.types, "CAMPLACE_OT_plan")
 
 
 def test_wheels_unpacked_at_pinned_versions(installed_extension, bundled_wheels):
