@@ -24,6 +24,7 @@ import math
 import os
 import platform
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -254,9 +255,11 @@ _RENAME_EXCHANGE = 2
 
 
 def _renameat2():
+    if not sys.platform.startswith("linux"):
+        return None                       # elsewhere: the two-rename fallback
     try:
         return getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
-    except OSError:
+    except (OSError, TypeError):
         return None
 
 
