@@ -187,7 +187,8 @@ class _Threaded:
         wm.progress_end()
         if context.area is not None:
             context.area.header_text_set(None)
-        context.workspace.status_text_set(None)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
 
     def modal(self, context, event):
         job = self._job
@@ -201,7 +202,8 @@ class _Threaded:
             if job.cancelled:
                 text = "CamPlace: cancelling…"
             context.window_manager.progress_update(int(100 * job.fraction))
-            context.workspace.status_text_set(text)
+            if context.workspace is not None:
+                context.workspace.status_text_set(text)
             if context.area is not None:
                 context.area.header_text_set(text)
             return {"RUNNING_MODAL"}
