@@ -228,9 +228,10 @@ def write_plan(scene, cell, plan):
 
     Each camera: location and quaternion of the plan, ``sensor_fit = 'HORIZONTAL'`` with
     ``angle_x`` = the model's horizontal FOV (exact at any render resolution), clip = near/far; the
-    model's vertical FOV and resolution are stored on the object (``camplace_fov_deg``,
-    ``camplace_resolution``): Blender derives a camera's vertical FOV from the scene's render aspect,
-    which stays the user's — it equals the model's for a W×H image. A plan without cameras is a
+    model's FOVs and resolution are stored on the object (``camplace_fov_deg``, ``camplace_resolution``).
+    The scene's render settings stay the user's: Blender derives a camera's vertical FOV from the
+    render aspect, so it is the model's in an image of aspect tan(h/2) : tan(v/2) (1.71 : 1 for the
+    D435 depth stream, whose 640 × 480 pixels are not square). A plan without cameras is a
     CellError saying why, and the earlier result is kept.
     """
     if not plan.cameras:
