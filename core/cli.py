@@ -238,6 +238,9 @@ def main(argv=None) -> int:
         return 1
     finally:
         interrupts.uninstall()
+        if write_outputs is not None and check_output_dir is not None:
+            from .export import write_outputs as unbound
+            globals()["write_outputs"] = unbound   # no stale Interrupts for a later direct cmd_* call
 
 
 if __name__ == "__main__":
