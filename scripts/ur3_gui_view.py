@@ -51,6 +51,11 @@ def view3d():
 
 
 
+def role(obj) -> str:
+    """An object's CamPlace role (``obj.camplace.role``: "WORKSPACE", "NONE", ...)."""
+    return obj.camplace.role
+
+
 def importance_objects():
     coll = bpy.data.collections.get("CamPlace Importance")
     return list(coll.objects) if coll else []
@@ -95,12 +100,14 @@ def set_view():
     state["cameras"] = [o.name for o in cams]
     for cam in cams:
         cam.data.display_size = CAMERA_DISPLAY_SIZE
-    workspace = [o for o in scene.objects if o.get("camplace_role") == "workspace"]
+    workspace = [o for o in scene.objects if role(o) == "WORKSPACE"]
+    if not workspace:
+        raise RuntimeError("no object with the CamPlace role WORKSPACE in the scene")
     # import-cell starts from the factory scene: its 2 m Cube would hide the table and the robot
     state["hidden"] = []
     for name in ("Cube", "Camera", "Light"):
         obj = scene.objects.get(name)
-        if obj is not None and "camplace_role" not in obj:
+        if obj is not None and role(obj) == "NONE":
             obj.hide_set(True)
             state["hidden"].append(name)
     for obj in importance_objects():   # Solid view, Attribute colour: the active colour attribute
