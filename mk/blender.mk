@@ -7,6 +7,7 @@
 # Targets:
 #   blender-wheels      fetch/verify the bundled wheels (wheels/) and sync blender_manifest.toml
 #   bpy-venv            $(BPY_VENV): Python 3.11 + bpy + pytest + the bundled wheels (linux, cp311)
+#                       (test-blender also installs the core there as `camplace`, editable)
 #   extension           one zip per platform in $(EXT_DIST)/, each validated
 #   test-blender        tier 1: build the zips, then pytest tests/blender inside the bpy module
 #   blender-chroot      provision the Debian trixie chroot with a real Blender 4.3 ($(CAMPLACE_CHROOT))
@@ -73,6 +74,14 @@ $(BPY_STAMP): $(CAMPLACE_ROOT)/scripts/wheels.lock.json | blender-wheels
 	    print('bpy-venv:', bpy.app.version_string, 'numpy', numpy.__version__, 'trimesh', trimesh.__version__)"
 	echo '$(BPY_SPEC)' >$@
 
+# The core as `camplace` (editable, no dependencies: the bundled wheels are its dependencies), so
+# that the repository's tests/conftest.py, which pytest loads for tests/blender too, imports there.
+BPY_CORE_STAMP = $(BPY_VENV)/.camplace-core-installed
+$(BPY_CORE_STAMP): $(BPY_STAMP) $(CAMPLACE_ROOT)/pyproject.toml
+	$(BPY_VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e $(CAMPLACE_ROOT)
+	cd /tmp && $(BPY_VENV)/bin/python -c "import camplace, numpy; print('bpy-venv: camplace from', camplace.__file__, 'numpy', numpy.__version__)"
+	touch $@
+
 extension: blender-wheels $(BPY_STAMP)
 	mkdir -p $(EXT_DIST)
 	rm -f $(EXT_DIST)/$(EXT_ID)-*.zip
@@ -84,7 +93,7 @@ extension: blender-wheels $(BPY_STAMP)
 	done
 	@ls -l $(EXT_ZIPS)
 
-test-blender: extension
+test-blender: extension $(BPY_CORE_STAMP)
 	cd $(CAMPLACE_ROOT) && $(BPY_VENV)/bin/python -m pytest tests/blender
 
 blender-chroot:
