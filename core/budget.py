@@ -216,5 +216,7 @@ def occupancy_blocks(steps: int, points: int) -> tuple:
     s = budget // points - 2
     if s >= 8:
         return int(s), points
-    s = min(int(steps), 8)
-    return s, max(1, budget // (s + 2))
+    p = budget // (steps + 2)
+    if p >= 4096:                       # every step, a slice of the points: no step computed twice
+        return int(steps), int(p)
+    return min(int(steps), max(1, budget // 4096 - 2)), 4096

@@ -71,10 +71,14 @@ def _longest_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         fc = faces[f0:f0 + f_block]
         out = longest[f0:f0 + f_block]
         for t0 in range(0, t_steps, t_block):
-            tri = vertices[t0:t0 + t_block][:, fc]                   # (t, f, 3, 3)
-            edges = np.stack([tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 1], tri[:, :, 0] - tri[:, :, 2]], axis=2)
-            np.maximum(out, np.linalg.norm(edges, axis=-1).max(axis=(0, 2)), out=out)
-    return longest
+            corners = [vertices[t0:t0 + t_block][:, fc[:, k]] for k in range(3)]    # (t, f, 3) each
+            for a, b in ((1, 0), (2, 1), (0, 2)):
+                e = corners[a] - corners[b]
+                # Squared length summed as np.linalg.norm sums it; sqrt is monotone, so the
+                # root of the largest square is exactly the largest norm.
+                square = e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1] + e[..., 2] * e[..., 2]
+                np.maximum(out, square.max(axis=0), out=out)
+    return np.sqrt(longest)
 
 
 def _points_from_barycentric(vertices: np.ndarray, faces: np.ndarray, face_ids, weights) -> np.ndarray:
@@ -107,28 +111,41 @@ def merge_coincident(vertices: np.ndarray, tol: float) -> np.ndarray:
 
 
 def _components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Connected-component label (F,) of every face (faces sharing a vertex are connected)."""
-    label = np.arange(n_vertices)
+    """Connected-component label (F,) of every face (faces sharing a vertex are connected):
+    the smallest vertex index of its component. Each round hooks the root of every face's
+    vertices to the smallest root among them, then jumps pointers to the roots (Shiloach–Vishkin
+    style), so a mesh of large graph diameter (a finely subdivided sphere) converges in few rounds."""
+    parent = np.arange(n_vertices)
     while True:
-        face_min = label[faces].min(axis=1)
-        new = label.copy()
-        np.minimum.at(new, faces, face_min[:, None])
-        new = new[new]                                   # pointer jumping: converges in few rounds
-        if np.array_equal(new, label):
+        roots = parent[faces]
+        new = parent.copy()
+        np.minimum.at(new, roots, roots.min(axis=1)[:, None])
+        while True:                                      # pointer jumping to the roots
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
+        if np.array_equal(new, parent):
             break
-        label = new
-    return label[faces[:, 0]]
+        parent = new
+    return parent[faces[:, 0]]
+
+
+def _edge_keys(pairs: np.ndarray) -> np.ndarray:
+    """One int64 per (a, b) vertex pair (rows of ``pairs``), equal exactly when the pairs are."""
+    width = int(pairs.max()) + 1 if len(pairs) else 1
+    return pairs[:, 0].astype(np.int64) * width + pairs[:, 1]
 
 
 def _closed_and_oriented(faces: np.ndarray) -> tuple:
     """(closed, oriented) for a merged face list: closed when every undirected edge belongs to
     exactly two faces; oriented when, in addition, each directed edge occurs once (consistent winding)."""
     directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    _, counts = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    _, counts = np.unique(_edge_keys(np.sort(directed, axis=1)), return_counts=True)
     closed = bool(len(counts)) and bool(np.all(counts == 2))
     if not closed:
         return False, False
-    _, dcounts = np.unique(directed, axis=0, return_counts=True)
+    _, dcounts = np.unique(_edge_keys(directed), return_counts=True)
     return True, bool(np.all(dcounts == 1))
 
 
@@ -346,10 +363,13 @@ class _MaterialSamples:
         s0, s1 = min(start, self.n_surface), min(stop, self.n_surface)
         if s1 > s0:
             fid = self.face_ids[s0:s1]
-            tri = self.vertices[steps[:, None, None], self.faces[fid][None]]      # (t, p, 3, 3)
+            faces, inv = np.unique(fid, return_inverse=True)
+            tri_f = self.vertices[steps[:, None, None], self.faces[faces][None]]   # (t, f, 3, 3)
+            tri = tri_f[:, inv]                                                     # (t, p, 3, 3)
             pts = np.einsum("...mkc,mk->...mc", tri, self.weights[s0:s1])
+            del tri
             if self.sign is not None:
-                pts = self._nudge(tri, fid, pts)
+                pts = self._nudge(tri_f, faces, inv, pts)
             parts.append(pts)
         i0, i1 = max(start, self.n_surface) - self.n_surface, max(stop, self.n_surface) - self.n_surface
         if i1 > i0:
@@ -359,16 +379,17 @@ class _MaterialSamples:
             parts.append(inner)
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def _nudge(self, tri, fid, points):
-        """:func:`_nudge_inward` with per-face signs, on the corners ``tri`` of each point's face."""
+    def _nudge(self, tri, faces, inv, points):
+        """:func:`_nudge_inward` with per-face signs: ``tri`` (t, f, 3, 3) the corners of
+        ``faces``, ``inv`` each point's index into them (face terms are computed once per face)."""
         centroid = tri.mean(axis=2)
         normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
         length = np.linalg.norm(normal, axis=-1, keepdims=True)
         unit = np.where(length > 0, normal / np.maximum(length, 1e-300), 0.0)
-        sign = self.sign[fid]
+        sign = self.sign[faces]
         unit = unit * sign[None, :, None]
-        moved = sign != 0
-        shift = 1e-6 * (centroid - points) - self.distance * unit
+        moved = (sign != 0)[inv]
+        shift = 1e-6 * (centroid[:, inv] - points) - self.distance * unit[:, inv]
         return points + shift * moved[None, :, None]
 
     def blocks(self):
@@ -425,6 +446,29 @@ def static_occupancy(grid: Grid, meshes) -> np.ndarray:
     return occ
 
 
+def _accumulate(grid: Grid, count: np.ndarray, vel_sum: np.ndarray, t0: int, pos: np.ndarray, vel: np.ndarray) -> None:
+    """Add the points ``pos`` (S, P, 3) at steps t0..t0+S−1 and their velocities to the per-voxel
+    counts (T, n) and velocity sums (T, n, 3). Sums run in point order within each step; a block
+    of few points per voxel-step is summed on its distinct (step, voxel) keys instead of densely."""
+    n = grid.size
+    s, p = pos.shape[:2]
+    idx, inside = grid.index_of(pos.reshape(-1, 3))
+    flat = np.ravel_multi_index(idx[inside].T, grid.shape) + n * np.repeat(np.arange(s), p)[inside]
+    weights = vel.reshape(-1, 3)[inside]
+    if s * n <= 4 * len(flat):
+        rows = slice(t0, t0 + s)
+        count[rows] += np.bincount(flat, minlength=s * n).reshape(s, n)
+        for c in range(3):
+            vel_sum[rows, :, c] += np.bincount(flat, weights=weights[:, c], minlength=s * n).reshape(s, n)
+        return
+    keys, inv = np.unique(flat, return_inverse=True)
+    at = t0 * n + keys
+    count.reshape(-1)[at] += np.bincount(inv)
+    flat_sum = vel_sum.reshape(-1, 3)
+    for c in range(3):
+        flat_sum[at, c] += np.bincount(inv, weights=weights[:, c])
+
+
 def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
     """Hazard occupancy and mean velocity per voxel at every step, plus static occupancy.
 
@@ -453,12 +497,7 @@ def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
             else:
                 pos = samples.positions(np.arange(t0, t1), p0, p1)
                 vel = np.zeros_like(pos)
-            for k, t in enumerate(range(t0, t1)):
-                idx, inside = grid.index_of(pos[k])
-                flat = np.ravel_multi_index(idx[inside].T, grid.shape)
-                count[t] += np.bincount(flat, minlength=n)
-                for c in range(3):
-                    vel_sum[t, :, c] += np.bincount(flat, weights=vel[k, inside, c], minlength=n)
+            _accumulate(grid, count, vel_sum, t0, pos, vel)
             del pos, vel
     occupied = count > 0
     velocity = np.zeros((t_steps, n, 3), np.float32)
