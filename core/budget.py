@@ -7,6 +7,7 @@ are estimates, printed as such by ``camplace info``.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from .errors import CellError
 
@@ -18,33 +19,9 @@ BVH_SECONDS_PER_TRIANGLE = 1.4e-6
 PAPER_SECONDS_PER_RAY_STEP = 2.5e-8
 
 
-def dense_bytes(grid_size: int, steps: int, kernel_voxels: int) -> int:
-    """Bytes of the dense (T, nx, ny, nz) fields and the FFT work space of the importance."""
-    per_voxel_step = 1 + 12 + 4 + 8 * 4          # occupancy, velocity, importance, float64 work
-    fft = int(grid_size * 1.6 + kernel_voxels) * 16 * 3
-    return int(steps * (grid_size * per_voxel_step + fft))
-
-
 def check_dense(grid, steps: int, radius: float, limit_gb: float) -> int:
     """Raise CellError when the dense fields of this grid would not fit the memory limit."""
     return check_dense_counts(grid.shape, grid.voxel_size, steps, radius, limit_gb)
-
-
-def table_bytes(candidates: int, pairs: int, union: int, max_step_pairs: int, triangles: int = 0, steps: int = 0) -> int:
-    """Bytes of the sight-line table, its work arrays (directions and lengths per sight line,
-    per-round frustum masks and unpacked rows) and the kept hazard scenes (~100 B/triangle)."""
-    return int(candidates * pairs / 8 + candidates * union * 17 + candidates * max_step_pairs * 10 + triangles * steps * 100)
-
-
-def check_table(candidates: int, support, triangles: int, limit_gb: float) -> int:
-    """Raise CellError when the sight-line table and scenes would not fit the memory limit."""
-    max_step = int(max(support.offsets[1:] - support.offsets[:-1])) if support.steps else 0
-    need = table_bytes(candidates, support.pairs, len(support.union), max_step, triangles, support.steps)
-    if need > limit_gb * 1e9:
-        raise CellError(f"{candidates} candidates x {support.pairs} (step, voxel) pairs need about {need / 1e9:.1f} GB of "
-                        f"sight-line table, above the memory limit of {limit_gb:g} GB; use a coarser candidate spacing, "
-                        f"fewer steps or a larger voxel_size (or raise planner.memory_limit_gb)")
-    return need
 
 
 def sight_line_seconds(candidates: int, pairs: int, union: int, triangles: int, steps: int, threads: int) -> float:
@@ -128,7 +105,10 @@ def check_dense_counts(shape, voxel_size: float, steps: int, radius: float, limi
         raise CellError(f"importance: a classification radius of {radius:g} m is {ratio:.3g} voxels of {voxel_size:g} m; "
                         f"use smaller thresholds (l_d, l_v, l_max) or a larger voxel_size")
     r = math.ceil(ratio)
-    need = dense_bytes(size, steps, (2 * r + 1) ** 3)
+    # The plan's estimate with what the cell file alone gives (no meshes, no candidates): the
+    # importance stage's dense fields and FFT spectra, a lower bound of the plan's peak.
+    need = plan_memory(PlanCounts(tuple(int(n) for n in shape), int(steps), r, bodies=(), visibility="paper",
+                                  trace=False))["importance"]
     if need > _gb(limit_gb):
         raise CellError(f"grid {shape[0]}x{shape[1]}x{shape[2]} voxels x {steps} steps needs about "
                         f"{need / 1e9:.3g} GB, above the memory limit of {limit_gb:g} GB; use a larger voxel_size, a "
@@ -220,3 +200,206 @@ def occupancy_blocks(steps: int, points: int) -> tuple:
     if p >= 4096:                       # every step, a slice of the points: no step computed twice
         return int(steps), int(p)
     return min(int(steps), max(1, budget // 4096 - 2)), 4096
+
+
+#: Resident bytes of the process before any cell is read: the interpreter with numpy, trimesh,
+#: yourdfpy and embreex imported (measured 117-120 MB on the reference machine, rounded up).
+BASELINE_BYTES = 130 * 10 ** 6
+#: Bytes per loaded mesh vertex / face that stay resident (trimesh's arrays and caches).
+MESH_VERTEX_BYTES = 100
+MESH_FACE_BYTES = 100
+#: Bytes of one kept Embree scene per triangle and per vertex (measured: 85-97 B per triangle
+#: for a 1.3 M-triangle sphere with half as many vertices, ~140 B for the UR3 links' STL meshes).
+SCENE_TRIANGLE_BYTES = 80
+SCENE_VERTEX_BYTES = 20
+#: Bytes per (face) while the closed pieces of a mesh are found (merged copy, edge keys, sorts).
+SOLID_FACE_BYTES = 250
+#: Bytes per material sample point of one body (face ids and barycentric weights, built twice).
+SAMPLE_BYTES = 64
+#: Sight-line table work per (candidate, union voxel): unit direction (12), length (4), clear (1).
+TABLE_UNION_BYTES = 17
+#: Per (block candidate, pair of one step) while a block is traced: masks, indices, gathers.
+TABLE_BLOCK_PAIR_BYTES = 60
+#: Per (candidate, pair of one step) while orientations are scored: unpacked bits, masks, floats.
+SCORE_PAIR_BYTES = 8
+#: glibc's largest mmap threshold: freed arrays above it go back to the system, smaller ones may not.
+MMAP_THRESHOLD = 32 * 2 ** 20
+#: Hazard scenes kept at most (core.obstacles.MAX_LIVE_SCENES).
+KEPT_SCENES = 128
+#: Share of (step, voxel) pairs in the support, and of grid voxels in their union, assumed while
+#: the support is not known yet (measured 24-35 % and 38-59 % on the sample cells).
+PAIR_SHARE = 0.4
+UNION_SHARE = 0.6
+
+
+def _fft_size(n: int) -> int:
+    """Smallest 5-smooth integer >= n, as :func:`core.importance.convolve_sum` pads (found
+    among the 2^a 3^b 5^c directly, so any n takes microseconds)."""
+    n, best, p5 = max(1, int(n)), None, 1
+    while True:
+        p35 = p5
+        while True:
+            m = p35
+            while m < n:
+                m *= 2
+            best = m if best is None else min(best, m)
+            if p35 >= n:
+                break
+            p35 *= 3
+        if p5 >= n:
+            return best
+        p5 *= 5
+
+
+@dataclass(frozen=True)
+class PlanCounts:
+    """The counts a plan's memory depends on (every field a plain number; nothing allocated).
+
+    ``bodies``: per hazard body (vertices, faces, surface sample points, interior lattice points
+    at most); ``statics`` the same per static mesh. ``pairs``/``union``/``max_step_pairs`` are the
+    support's, None while it is not known (estimated from :data:`PAIR_SHARE`, :data:`UNION_SHARE`).
+    ``scene_triangles``/``scene_vertices``: of one hazard scene (all bodies at one step).
+    """
+
+    grid_shape: tuple
+    steps: int
+    radius_voxels: int
+    bodies: tuple
+    statics: tuple = ()
+    candidates: int = 0
+    pairs: int | None = None
+    union: int | None = None
+    max_step_pairs: int | None = None
+    threads: int = 1
+    visibility: str = "embree"
+    trace: bool = True
+
+    @property
+    def voxels(self) -> int:
+        return math.prod(int(n) for n in self.grid_shape)
+
+
+def _body_block_bytes(steps: int, points: int) -> int:
+    s, p = occupancy_blocks(steps, points)
+    return min(s + 2, steps + 2) * min(p, points) * POINT_STEP_BYTES
+
+
+def plan_memory(c: PlanCounts) -> dict:
+    """Estimated resident bytes at the peak of each stage of a plan, from counts only:
+    ``{"cell": …, "occupancy": …, "support": …, "sight_lines": …, "importance": …, "selection": …}``.
+
+    Each stage is what stays resident from the earlier ones plus its own work arrays; the
+    plan's peak is the largest (:func:`peak_bytes`). ``camplace info`` prints it and
+    :func:`core.planner.prepare` refuses a stage with :func:`check_stage` before allocating it.
+    """
+    t, n = int(c.steps), c.voxels
+    tn = t * n
+    vertices = sum(int(b[0]) for b in c.bodies)
+    faces = sum(int(b[1]) for b in c.bodies)
+    static_v = sum(int(s[0]) for s in c.statics)
+    static_f = sum(int(s[1]) for s in c.statics)
+    meshes = (vertices + static_v) * MESH_VERTEX_BYTES + (faces + static_f) * MESH_FACE_BYTES
+    base = BASELINE_BYTES + meshes + t * vertices * 24
+    out = {"cell": BASELINE_BYTES + meshes + hazard_bytes(vertices, len(c.bodies), t)}
+    # Occupancy: per-voxel counts and velocity sums (float64), one body's samples and block.
+    work = 0
+    for steps, (v, f, surface, lattice) in [(t, b) for b in c.bodies] + [(1, s) for s in c.statics]:
+        points = int(surface) + int(lattice)
+        work = max(work, int(f) * SOLID_FACE_BYTES, int(surface) * SAMPLE_BYTES + _body_block_bytes(steps, points),
+                   min(int(lattice) * int(f), OCCUPANCY_CHUNK_BYTES // WINDING_ELEMENT_BYTES) * WINDING_ELEMENT_BYTES)
+    out["occupancy"] = base + tn * 32 + work
+    occupancy = tn * 13 + n                                      # occupied, velocity (float32), static
+    # Support: the occupancy dilated by the largest radius with one FFT convolution.
+    k = 2 * int(c.radius_voxels) + 1
+    fft = [_fft_size(int(s) + k - 1) for s in c.grid_shape]
+    fft_real = t * fft[0] * fft[1] * fft[2]
+    fft_complex = t * fft[0] * fft[1] * (fft[2] // 2 + 1)
+    out["support"] = base + occupancy + tn * 9 + fft_complex * 32 + fft_real * 8
+    pairs = int(c.pairs) if c.pairs is not None else int(PAIR_SHARE * tn)
+    union = int(c.union) if c.union is not None else int(UNION_SHARE * n)
+    max_step = int(c.max_step_pairs) if c.max_step_pairs is not None else int(1.5 * pairs / max(1, t))
+    support = pairs * 16 + union * 16
+    held = base + occupancy + support
+    # Sight lines: kept hazard scenes, the packed table and the tracing work arrays.
+    scenes = table = 0
+    if c.visibility != "paper":
+        if c.visibility == "voxel":                              # faces of obstacle voxels
+            tri, vert = 12 * n // 10, 24 * n // 10
+        else:
+            tri, vert = faces, vertices
+        scenes = min(t, KEPT_SCENES) * (tri * SCENE_TRIANGLE_BYTES + vert * SCENE_VERTEX_BYTES) \
+            + static_f * SCENE_TRIANGLE_BYTES + static_v * SCENE_VERTEX_BYTES
+        if c.trace:
+            cand = int(c.candidates)
+            table = cand * pairs // 8
+            arrays = [cand * union * 12, cand * union * 4, cand * union]      # directions, lengths, clear
+            blocks = max(1, int(c.threads)) * min(64, cand) * max_step * TABLE_BLOCK_PAIR_BYTES
+            out["sight_lines"] = held + scenes + table + sum(arrays) + blocks
+            # What stays resident after tracing although it was freed: the threads' malloc arenas
+            # keep the block work, and arrays under glibc's 32 MiB mmap threshold stay on the heap.
+            table += blocks + sum(a for a in arrays if a < MMAP_THRESHOLD)
+    held += scenes + table
+    # Importance (eqs. 1-5): the float64 sum, the velocity inputs and the FFT spectra.
+    out["importance"] = held + tn * 44 + fft_complex * 48 + fft_real * 16
+    held += tn * 4 + n * 4
+    out["selection"] = held + pairs * 8 + int(c.candidates) * (union + max_step * SCORE_PAIR_BYTES + 1000)
+    return out
+
+
+def peak_bytes(c: PlanCounts) -> int:
+    """Estimated peak resident bytes of a plan: the largest stage of :func:`plan_memory`."""
+    return max(plan_memory(c).values())
+
+
+#: What to change when a stage does not fit.
+_FIXES = {
+    "cell": "use a larger robot.step, a shorter period or simpler meshes",
+    "occupancy": "use a larger robot.step, a larger voxel_size or simpler hazard meshes",
+    "support": "use a larger voxel_size, a smaller grid, fewer steps or smaller importance thresholds",
+    "sight_lines": "use a coarser candidate spacing, fewer steps, a larger voxel_size or simpler hazard meshes",
+    "importance": "use a larger voxel_size, a smaller grid, fewer steps or smaller importance thresholds",
+    "selection": "use a coarser candidate spacing or fewer steps",
+}
+
+
+def check_stage(stage: str, counts: PlanCounts, limit_gb: float) -> int:
+    """Refuse ``stage`` of a plan (a key of :func:`plan_memory`) with a CellError naming it, the
+    estimate, the limit and the fix when its estimate exceeds ``limit_gb``; the estimate otherwise."""
+    need = plan_memory(counts)[stage]
+    if need > _gb(limit_gb):
+        raise CellError(f"{stage} stage: estimated peak memory {need / 1e9:.3g} GB is above the memory limit of "
+                        f"{limit_gb:g} GB (grid {'x'.join(str(int(s)) for s in counts.grid_shape)} voxels, "
+                        f"{counts.steps} steps, {sum(int(b[1]) for b in counts.bodies)} hazard triangles, "
+                        f"{counts.candidates} candidates); {_FIXES[stage]} (or raise planner.memory_limit_gb)")
+    return need
+
+
+def cell_counts(cell, support=None, radius: float | None = None, trace: bool = True, registry=None) -> PlanCounts:
+    """The :class:`PlanCounts` of a :class:`~core.workcell.Workcell` (sample counts from each
+    mesh's edge lengths and bounding box, nothing sampled); ``support`` (a
+    :class:`~core.support.Support`) makes the pair counts exact; ``radius`` (m) overrides the
+    importance's support radius."""
+    import os
+
+    from .importance import support_radius
+    from .occupancy import sample_counts
+
+    spacing = cell.grid.voxel_size / 2.0
+    radius = support_radius(cell.importance, registry) if radius is None else radius
+    bodies = tuple((b.vertices.shape[1], len(b.faces)) + sample_counts(b, spacing) for b in cell.hazards)
+    statics = []
+    for m in cell.static:
+        from .workcell import HazardBody
+
+        body = HazardBody(m.name, m.vertices[None], m.faces)
+        statics.append((len(m.vertices), len(m.faces)) + sample_counts(body, spacing))
+    pairs = union = max_step = None
+    if support is not None:
+        pairs, union = support.pairs, len(support.union)
+        max_step = int(max(support.offsets[1:] - support.offsets[:-1])) if support.steps else 0
+    candidates = candidate_count(cell.mount_volumes)
+    return PlanCounts(grid_shape=tuple(int(s) for s in cell.grid.shape), steps=cell.steps,
+                      radius_voxels=math.ceil(float(radius) / cell.grid.voxel_size), bodies=bodies,
+                      statics=tuple(statics), candidates=int(candidates), pairs=pairs, union=union,
+                      max_step_pairs=max_step, threads=cell.planner.threads or (os.cpu_count() or 1),
+                      visibility=cell.planner.visibility, trace=trace)

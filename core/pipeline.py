@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .budget import check_dense, paper_seconds, sight_line_seconds, table_bytes
+from .budget import cell_counts, check_stage, paper_seconds, peak_bytes, sight_line_seconds
 from .cache import CachedState, geometry_key
 from .export import importance_arrays, plan_document
 from .importance import ImportanceMap, support_radius
@@ -147,14 +147,17 @@ class CellInfo:
 def cell_info(cell: Workcell, cache=None, progress=None, registry=None) -> CellInfo:
     """Sizes, the estimated peak memory of a plan and time estimates (occupancy is computed)."""
     radius = support_radius(cell.importance, registry)
-    dense = check_dense(cell.grid, cell.steps, radius, cell.planner.memory_limit_gb)
     candidates, owner = candidate_positions(cell)
+    # The occupancy and support are computed (their stages refused first if they would not fit),
+    # so the plan's estimate uses the support's exact pair counts; the sight-line table is not traced.
+    method = visibility_method(cell.planner.visibility)
+    check_stage("occupancy", cell_counts(cell, radius=radius, registry=registry), cell.planner.memory_limit_gb)
     prepared = prepare_cell(cell, cache, progress, trace_candidates=False, registry=registry)
     s = prepared.support
-    max_step = int(max(s.offsets[1:] - s.offsets[:-1])) if s.steps else 0
     tris = sum(len(b.faces) for b in cell.hazards)
     threads = cell.planner.threads or (os.cpu_count() or 1)
-    mem = dense + table_bytes(len(candidates), s.pairs, len(s.union), max_step, tris, cell.steps)
+    # The estimate of what ``camplace plan`` will hold: the same formula prepare's guard uses.
+    mem = peak_bytes(cell_counts(cell, s, radius=radius, trace=method.traces_candidates, registry=registry))
     volumes = tuple((vol.name, int((owner == v).sum()), vol.spacing) for v, vol in enumerate(cell.mount_volumes))
     return CellInfo(
         grid_shape=tuple(cell.grid.shape), voxel_size=cell.grid.voxel_size, steps=cell.steps, period=cell.period,

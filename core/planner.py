@@ -18,7 +18,7 @@ import numpy as np
 
 from typing import Protocol
 
-from .budget import check_dense, check_table
+from .budget import cell_counts, check_stage
 from .camera import look_at
 from .coverage import coverage_per_step, importance_centre, relative_coverage
 from .errors import CellError
@@ -99,22 +99,32 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     t0 = time.perf_counter()
     candidates, owner = candidate_positions(cell)
     need = max(support_radius(cell.importance, registry), radius or 0.0)
-    check_dense(cell.grid, cell.steps, need, cell.planner.memory_limit_gb)
+    # The memory guard: each large stage is refused before it allocates when the plan's estimate
+    # for it (core.budget.plan_memory, the one camplace info prints) exceeds the limit.
+    limit = cell.planner.memory_limit_gb
+    trace = method.traces_candidates and trace_candidates
+    counts = cell_counts(cell, radius=need, trace=trace, registry=registry)
     if occupancy is None:
+        check_stage("occupancy", counts, limit)
         occupancy = compute_occupancy(cell, progress)
     timings["occupancy"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     if support is None or support.radius + 1e-12 < need:
+        check_stage("support", counts, limit)
         support = build_support(cell.grid, occupancy, need)
         table = None   # a table traced over a narrower support does not cover the new pairs
     timings["support"] = time.perf_counter() - t0
     if support.pairs == 0:
         raise CellError("no voxel lies near the hazard: the robot never enters the grid; enlarge grid.min/max around it")
+    counts = cell_counts(cell, support, radius=need, trace=trace and table is None, registry=registry)
+    # Dense importance fields and the candidates' selection come after prepare: refused here too,
+    # before the sight-line table (the longest stage) is traced.
+    for stage in ("sight_lines", "importance", "selection") if counts.trace else ("importance",):
+        check_stage(stage, counts, limit)
     t0 = time.perf_counter()
     if state is None:
         state = method.obstacles(cell, occupancy)
-    if method.traces_candidates and table is None and trace_candidates:
-        check_table(len(candidates), support, sum(len(b.faces) for b in cell.hazards), cell.planner.memory_limit_gb)
+    if trace and table is None:
         table = method.trace(cell, support, candidates, state, cell.planner.threads, progress)
     timings["sight_lines"] = time.perf_counter() - t0
     return Prepared(cell, occupancy, support, candidates, owner, table, timings, method, state)
