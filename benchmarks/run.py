@@ -10,6 +10,10 @@ Sections (each timed in this one run, on this machine):
 - ``threads``: sight-line tracing with 1 thread and with every core.
 - ``orientations``: scoring 1 vs 16 orientations per candidate position from one table.
 - ``scaling``: sight-line time against the number of traced rays (candidates × pairs).
+- ``memory``: ``camplace info``'s peak-memory estimate against the measured peak resident
+  memory of ``camplace plan`` (each in its own process, address space capped at ``AS_CAP``), on
+  the test cell, the coarse and full UR3 cells, the Panda cell and the UR3 cell with a
+  1.3 M-triangle tool mesh; met when the peak is within 1.5x of the estimate either way.
 """
 
 from __future__ import annotations
@@ -155,6 +159,92 @@ def bench_scaling(cell, prepared) -> dict:
     return {"rows": rows, "fit": {"seconds_per_mray": slope * 1e6, "intercept_s": intercept}}
 
 
+#: Address-space cap (bytes) of every process the memory section starts, so a wrong estimate
+#: fails that process instead of exhausting a shared machine (CAMPLACE_BENCH_AS_GB overrides).
+AS_CAP = int(float(os.environ.get("CAMPLACE_BENCH_AS_GB", "13")) * 1e9)
+
+
+def _capped(cmd) -> list:
+    """``cmd`` under ``prlimit --as=AS_CAP`` (prlimit execs it: same process, same rusage). A
+    preexec_fn would fork the benchmark itself first, and its pages would count in the child's peak."""
+    prlimit = shutil.which("prlimit")
+    return [prlimit, f"--as={AS_CAP}", *cmd] if prlimit else list(cmd)
+
+
+#: Runs argv[2:] and writes "<exit code> <peak RSS in KiB>" of that child to the file argv[1].
+_MEASURE = ("import os, sys\n"
+            "pid = os.posix_spawn(sys.argv[2], sys.argv[2:], os.environ)\n"
+            "_, status, usage = os.wait4(pid, 0)\n"
+            "open(sys.argv[1], 'w').write(f'{os.waitstatus_to_exitcode(status)} {usage.ru_maxrss}')\n")
+
+
+def _peak_rss(cmd) -> tuple:
+    """(exit code, peak resident bytes, seconds) of one command in its own process (capped at AS_CAP).
+
+    The command is started by a small wrapper process: a child's peak RSS (``ru_maxrss``) includes
+    the memory of the process it was forked or spawned from, and this benchmark's own is large.
+    """
+    import subprocess
+
+    t0 = time.perf_counter()
+    with tempfile.NamedTemporaryFile("r", suffix=".rss") as report:
+        subprocess.run([sys.executable, "-S", "-c", _MEASURE, report.name, *_capped(cmd)],
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        code, kib = Path(report.name).read_text().split()
+    return int(code), int(kib) * 1024, time.perf_counter() - t0
+
+
+def _estimate(cell: Path) -> float:
+    import subprocess
+
+    out = subprocess.run(_capped([sys.executable, "-m", "camplace", "info", str(cell), "--no-cache", "--quiet"]),
+                         capture_output=True, text=True, check=True).stdout
+    line = next(x for x in out.splitlines() if x.startswith("memory (est.)"))
+    return float(line.split()[2]) * 1e9
+
+
+def _heavy_tool_cell(work: Path) -> Path:
+    """The UR3 cell with its screwdriver replaced by a 1.3 M-triangle sphere mesh."""
+    import trimesh
+
+    scene = ROOT / "sample_scenes" / "ur3_cell"
+    sphere = trimesh.creation.icosphere(subdivisions=8, radius=0.04)
+    sphere.export(work / "heavy_tool.obj")
+    text = (scene / "cell.toml").read_text()
+    start = text.index("[[robot.tools]]")
+    end = text.index("[[static]]")
+    tool = ('[[robot.tools]]\nname = "heavy"\nlink = "tool0"\nshape = "mesh"\n'
+            f'file = "{work / "heavy_tool.obj"}"\nposition = [0.0, 0.0, 0.05]\n\n')
+    cell = scene / f".bench_heavy_{os.getpid()}.toml"
+    # The default 8 GB limit refuses this cell; the benchmark measures what it needs.
+    text = text[:start] + tool + text[end:]
+    cell.write_text(text.replace("[planner]", "[planner]\nmemory_limit_gb = 22", 1))
+    return cell
+
+
+def bench_memory(work: Path) -> dict:
+    scene = ROOT / "sample_scenes" / "ur3_cell"
+    cases = {"arm2": ROOT / "tests" / "data" / "arm2_cell.toml", "ur3_coarse": scene / "cell_coarse.toml",
+             "ur3": scene / "cell.toml", "panda": ROOT / "sample_scenes" / "panda_cell" / "cell.toml"}
+    heavy = _heavy_tool_cell(work)
+    cases["ur3_1M_triangle_tool"] = heavy
+    rows = {}
+    try:
+        for name, cell in cases.items():
+            estimate = _estimate(cell)
+            code, peak, seconds = _peak_rss([sys.executable, "-m", "camplace", "plan", str(cell), "--no-cache", "--quiet",
+                                             "--out", str(work / f"mem_{name}")])
+            ratio = peak / estimate
+            rows[name] = {"estimate_bytes": estimate, "peak_bytes": peak, "exit": code, "seconds": seconds,
+                          "peak_over_estimate": ratio, "met": code == 0 and 1 / 1.5 <= ratio <= 1.5}
+            print(f"memory {name}: estimate {estimate / 1e9:.2f} GB, peak {peak / 1e9:.2f} GB, "
+                  f"{peak / estimate:.2f}x, {seconds:.0f} s", flush=True)
+    finally:
+        heavy.unlink(missing_ok=True)
+    return {"cases": rows, "target": "estimate / 1.5 <= peak <= 1.5 x estimate", "as_cap_bytes": AS_CAP,
+            "met": all(r["met"] for r in rows.values())}
+
+
 def plot_scaling(result: dict, path: Path) -> None:
     import matplotlib
 
@@ -179,7 +269,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cell", type=Path, default=ROOT / "sample_scenes" / "ur3_cell" / "cell.toml")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["plan", "replan", "paper_vs_fast", "threads", "orientations", "scaling"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["plan", "replan", "paper_vs_fast", "threads", "orientations", "scaling", "memory"])
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="camplace-bench-"))
     results = {"machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
@@ -193,9 +283,13 @@ def main(argv=None) -> int:
         if "replan" not in args.skip:
             results["replan"] = bench_replan(args.cell, work)
             print("replan:", json.dumps(results["replan"], indent=1), flush=True)
-        cell = load_cell(args.cell, {"max_cameras": 3, "target_coverage": 1.0})
-        prepared = prepare(cell)   # no cache: the sight-line time is measured here
-        result = plan(prepared, max_cameras=3, target_coverage=1.0)
+        if "memory" not in args.skip:
+            results["memory"] = bench_memory(work)
+        later = {"paper_vs_fast", "threads", "orientations", "scaling"} - set(args.skip)
+        if later:
+            cell = load_cell(args.cell, {"max_cameras": 3, "target_coverage": 1.0})
+            prepared = prepare(cell)   # no cache: the sight-line time is measured here
+            result = plan(prepared, max_cameras=3, target_coverage=1.0)
         if "paper_vs_fast" not in args.skip:
             results["paper_vs_fast"] = bench_paper_vs_fast(cell, prepared, result)
             print("paper_vs_fast:", json.dumps(results["paper_vs_fast"], indent=1), flush=True)
@@ -213,9 +307,11 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     latest = args.out / "latest.json"
     if args.skip and latest.is_file():
-        # A partial run updates only the sections it measured.
+        # A partial run updates only the sections it measured; each of them records the machine
+        # and date it was measured on, and the file's own machine/date stay those of the full run.
         merged = json.loads(latest.read_text())
-        merged.update(results)
+        for key in set(results) - {"machine", "cell", "date"}:
+            merged[key] = {**results[key], "machine": results["machine"], "date": results["date"]}
         results = merged
     latest.write_text(json.dumps(results, indent=2) + "\n")
     if "scaling" in results:
