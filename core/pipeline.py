@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .budget import cell_counts, check_stage, paper_seconds, peak_bytes, sight_line_seconds
+from .budget import cell_counts, paper_seconds, peak_bytes, sight_line_seconds
 from .cache import CachedState, geometry_key
 from .export import importance_arrays, plan_document
 from .importance import ImportanceMap, support_radius
@@ -148,10 +148,9 @@ def cell_info(cell: Workcell, cache=None, progress=None, registry=None) -> CellI
     """Sizes, the estimated peak memory of a plan and time estimates (occupancy is computed)."""
     radius = support_radius(cell.importance, registry)
     candidates, owner = candidate_positions(cell)
-    # The occupancy and support are computed (their stages refused first if they would not fit),
-    # so the plan's estimate uses the support's exact pair counts; the sight-line table is not traced.
+    # The occupancy and support are computed (prepare refuses their stages first if they would
+    # not fit), so the plan's estimate uses the support's exact pair counts; no table is traced.
     method = visibility_method(cell.planner.visibility)
-    check_stage("occupancy", cell_counts(cell, radius=radius, registry=registry), cell.planner.memory_limit_gb)
     prepared = prepare_cell(cell, cache, progress, trace_candidates=False, registry=registry)
     s = prepared.support
     tris = sum(len(b.faces) for b in cell.hazards)
