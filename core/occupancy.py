@@ -312,13 +312,13 @@ def interior_lattice(vertices: np.ndarray, faces: np.ndarray, spacing: float, so
 
 
 def rigid_fit(src: np.ndarray, dst: np.ndarray):
-    """Least-squares rotation R and translation t with dst ≈ src @ R.T + t (Kabsch)."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    h = (src - cs).T @ (dst - cd)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return rot, cd - cs @ rot.T
+    """Least-squares rotation R and translation t with dst ≈ src @ R.T + t (trimesh's Procrustes
+    fit without reflection or scale)."""
+    from trimesh.registration import procrustes
+
+    matrix = procrustes(np.asarray(src, float), np.asarray(dst, float), reflection=False, scale=False,
+                        return_cost=False)
+    return matrix[:3, :3], matrix[:3, 3]
 
 
 class _MaterialSamples:
