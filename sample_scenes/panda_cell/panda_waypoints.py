@@ -170,14 +170,6 @@ def waypoint_block(qs) -> str:
     return "\n".join(lines)
 
 
-def write_block(path: Path, block: str) -> None:
-    text = path.read_text()
-    pattern = re.compile(re.escape(BEGIN_MARK) + r".*?" + re.escape(END_MARK), re.S)
-    if not pattern.search(text):
-        raise ValueError(f"{path}: waypoint markers not found")
-    path.write_text(pattern.sub(lambda _: block, text, count=1))
-
-
 def swept_hazards(cell_path: Path, step: float = 0.05):
     """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s."""
     from camplace.cellfile import load_cell
@@ -228,7 +220,7 @@ def main(argv=None):
     if not args.check:
         block = waypoint_block(qs)
         for path in CELL_FILES:
-            write_block(path, block)
+            ur3.write_block(path, block, BEGIN_MARK, END_MARK)
             print(f"wrote waypoints into {path.name}")
     bodies = swept_hazards(CELL_FILES[0])
     pts = np.concatenate([b.vertices.reshape(-1, 3) for b in bodies])

@@ -454,9 +454,10 @@ def waypoint_block(times, qs) -> str:
     return "\n".join(lines)
 
 
-def write_block(path: Path, block: str) -> None:
+def write_block(path: Path, block: str, begin: str = BEGIN_MARK, end: str = END_MARK) -> None:
+    """Replace the generated block between ``begin`` and ``end`` in a cell file."""
     text = path.read_text()
-    pattern = re.compile(re.escape(BEGIN_MARK) + r".*?" + re.escape(END_MARK), re.S)
+    pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S)
     if not pattern.search(text):
         raise ValueError(f"{path}: waypoint markers not found")
     path.write_text(pattern.sub(lambda _: block, text, count=1))
