@@ -22,7 +22,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from .budget import cell_counts, paper_seconds, peak_bytes, sight_line_seconds
 from .cache import CachedState, geometry_key
@@ -165,12 +164,3 @@ def cell_info(cell: Workcell, cache=None, progress=None, registry=None) -> CellI
         support_radius=radius, memory_bytes=int(mem), memory_limit_gb=cell.planner.memory_limit_gb, threads=threads,
         sight_line_seconds=sight_line_seconds(len(candidates), s.pairs, len(s.union), tris, cell.steps, threads),
         paper_seconds_per_pose=paper_seconds(1, cell.steps, cell.camera.width * cell.camera.height, cell.grid.shape))
-
-
-def seen_voxels(run: PlanRun) -> np.ndarray:
-    """Bool (T, nx, ny, nz): the voxels the run's camera set sees at each step."""
-    cell, support = run.cell, run.prepared.support
-    out = np.zeros((cell.steps, cell.grid.size), bool)
-    steps = np.repeat(np.arange(support.steps), np.diff(support.offsets))
-    out[steps[run.plan.seen], support.voxels[run.plan.seen]] = True
-    return out.reshape((cell.steps,) + tuple(cell.grid.shape))
