@@ -22,7 +22,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from .budget import cell_counts, paper_seconds, peak_bytes, sight_line_seconds
 from .cache import CachedState, geometry_key
 from .export import importance_arrays, plan_document
