@@ -35,7 +35,7 @@ from mathutils import Vector
 from ..core.camera import pose_from_quaternion
 from ..core.errors import CellError
 from . import compute, extract, scene_build
-from .ops import _message, _Threaded
+from .ops import _Threaded
 
 HELPER_ROLES = ("WORKSPACE", "MOUNT_VOLUME", "ACCESS_PLANE", "WORKER_ZONE")
 _RENDER_ATTRS = ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",

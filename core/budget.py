@@ -99,7 +99,6 @@ def cycle_steps(period: float, step: float, where: str = "robot") -> int:
 
 def check_dense_counts(shape, voxel_size: float, steps: int, radius: float, limit_gb: float) -> int:
     """:func:`check_dense` from counts only (no Grid needed): raise CellError above the limit."""
-    size = math.prod(int(n) for n in shape)
     ratio = float(radius) / float(voxel_size)
     if not math.isfinite(ratio) or ratio > 1e6:
         raise CellError(f"importance: a classification radius of {radius:g} m is {ratio:.3g} voxels of {voxel_size:g} m; "

@@ -226,7 +226,7 @@ def validate_workcell(cell: Workcell) -> Workcell:
                             f"swap or fix the corners")
     imp = cell.importance
     if not all(math.isfinite(v) for v in (imp.l_d, imp.l_v, imp.w_d, imp.w_v)):
-        raise CellError(f"importance: l_d, l_v, w_d, w_v must be finite numbers")
+        raise CellError("importance: l_d, l_v, w_d, w_v must be finite numbers")
     if imp.l_d <= 0 or imp.l_v <= 0:
         raise CellError(f"importance: l_d = {imp.l_d}, l_v = {imp.l_v} must both be > 0 m")
     if imp.w_d < 0 or imp.w_v < 0 or any(term.weight < 0 or not math.isfinite(term.weight) for term in imp.extra):

@@ -11,7 +11,6 @@ test cell.
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
 import subprocess
 import sys

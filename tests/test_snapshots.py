@@ -21,7 +21,6 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from camplace.cellfile import load_cell

@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 import baseline as bl  # noqa: E402
 from camplace.cache import DiskCache  # noqa: E402
 from camplace.cellfile import load_cell  # noqa: E402
-from camplace.export import write_outputs  # noqa: E402
+from camplace.export import plan_document, write_outputs  # noqa: E402
 from camplace.pipeline import evaluate_cell, plan_cell, plan_files  # noqa: E402
 from camplace.planner import evaluate  # noqa: E402
 from camplace.progress import TerminalBar  # noqa: E402
