@@ -70,8 +70,16 @@ def _parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--max-cameras", type=int, help="camera limit (default: the cell's planner.max_cameras)")
     p.add_argument("--target-coverage", type=float, help="stop at this coverage, fraction 0..1")
-    p.add_argument("--optimizer", choices=sorted(builtin_optimizers()), default="paper-greedy",
-                   help="how cameras are chosen (default paper-greedy: greedy with devaluation, as the paper)")
+    p.add_argument("--optimizer", choices=sorted(builtin_optimizers()), default=None,
+                   help="how cameras are chosen (default paper-greedy: greedy with devaluation, as the paper; "
+                        "exact with --min-cameras)")
+    p.add_argument("--redundancy", type=int, default=1, metavar="K",
+                   help="matrix optimizers: maximise the importance seen by at least K cameras (default 1)")
+    p.add_argument("--time-limit", type=float, default=120.0, metavar="S",
+                   help="time limit of the exact solver and --min-cameras, seconds (default 120)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the anneal optimizer (default 0)")
+    p.add_argument("--min-cameras", action="store_true",
+                   help="the fewest cameras (up to --max-cameras) reaching --target-coverage, with a proof")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p = sub.add_parser("evaluate", help="coverage of given cameras (a plan.json or a JSON list of poses)")
     common(p)
@@ -122,12 +130,33 @@ def _print_cameras(result, out=None):
 
 def cmd_plan(args, bar) -> int:
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
-    run = plan_cell(cell, args.optimizer, cache=_cache(args), progress=bar)
+    name = args.optimizer or ("exact" if args.min_cameras else "paper-greedy")
+    if args.redundancy < 1:
+        raise CellError(f"--redundancy {args.redundancy}: must be 1 or more cameras")
+    if args.time_limit <= 0:
+        raise CellError(f"--time-limit {args.time_limit}: must be a positive number of seconds")
+    if args.min_cameras and name in ("paper-greedy", "orientation-greedy"):
+        raise CellError(f"--min-cameras needs a matrix optimizer, not {name}; use --optimizer exact (the default "
+                        "with --min-cameras), lazy-greedy, local-search or anneal")
+    optimizer = type(builtin_optimizers()[name])(redundancy=args.redundancy, time_limit=args.time_limit,
+                                                 seed=args.seed, min_cameras=args.min_cameras)
+    run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar)
     write_outputs(args.out, plan_files(run))
     if bar:
         bar.close()
     if not args.quiet:
         _print_cameras(run.plan)
+        details = getattr(run.plan.stop_reason, "details", {})
+        bound = details.get("upper_bound")
+        if bound:
+            print(f"bound: within {bound['within_pct']:.3g} % of the best possible with these candidates "
+                  f"({bound['kind']}; {100 * bound['value']:.2f} % at most)")
+        if "single_failure_coverage" in details:
+            print(f"single failure: {100 * details['single_failure_coverage']:.2f} % coverage left when the worst "
+                  "camera fails")
+        if "min_cameras" in details:
+            mc = details["min_cameras"]
+            print(f"min cameras: {mc['count']} for {100 * mc['target']:.2f} % — {mc['proof']}")
         print(f"wrote {args.out / 'plan.json'} and {args.out / 'importance.npz'} in {run.plan.timings['total']:.1f} s")
     return 0
 

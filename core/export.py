@@ -70,6 +70,25 @@ def _camera_model(camera) -> dict:
     return d
 
 
+def _optimizer_fields(plan) -> dict:
+    """``upper_bound``, ``single_failure_coverage`` (null where the optimizer gave none, e.g. a
+    plain :class:`~camplace.planner.GreedyOptimizer` or an evaluation) and, where given,
+    ``redundant_coverage``, ``min_cameras`` and ``optimizer_details`` (see docs/formats.md)."""
+    details = dict(getattr(plan.stop_reason, "details", None) or {})
+    bound = details.pop("upper_bound", None)
+    out = {"upper_bound": None if bound is None else {
+               "value": _fraction(bound["value"]), "kind": bound["kind"],
+               "within_pct": None if bound.get("within_pct") is None else round(float(bound["within_pct"]), 6),
+               "over": bound.get("over"), "seconds": round(float(bound.get("seconds", 0.0)), 4)},
+           "single_failure_coverage": _fraction(details.pop("single_failure_coverage", None))}
+    for key in ("redundant_coverage", "min_cameras"):
+        if key in details:
+            out[key] = details.pop(key)
+    if details:
+        out["optimizer_details"] = details
+    return out
+
+
 def plan_document(cell, plan, kind: str = "plan") -> dict:
     """The plan.json / evaluation.json dictionary for a :class:`core.planner.Plan`."""
     p = cell.planner
@@ -95,7 +114,9 @@ def plan_document(cell, plan, kind: str = "plan") -> dict:
                     for c in plan.cameras],
         "coverage": _fraction(plan.coverage),
         "coverage_per_step": [_fraction(v) for v in plan.coverage_per_step],
-        "stop_reason": plan.stop_reason,
+        "stop_reason": str(plan.stop_reason),
+        "optimizer": plan.optimizer,
+        **_optimizer_fields(plan),
         "steps": cell.steps,
         "times_s": [round(float(t), 9) for t in cell.times],
         "timings_s": {k: ((round(float(v), 4) if math.isfinite(float(v)) else None) if isinstance(v, (int, float)) else v)

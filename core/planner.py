@@ -224,8 +224,15 @@ class GreedyOptimizer:
 
 
 def builtin_optimizers() -> dict:
-    """{name: optimizer} of the built-in optimizers (a fresh dict: callers may add their own)."""
-    return {GreedyOptimizer.name: GreedyOptimizer()}
+    """{name: optimizer} of the built-in optimizers (a fresh dict: callers may add their own).
+
+    ``paper-greedy`` (the default; the same cameras as :class:`GreedyOptimizer`, plus the bound in
+    plan.json), ``orientation-greedy``, ``lazy-greedy``, ``local-search``, ``anneal`` and ``exact``
+    (:mod:`camplace.optimizers`, imported here to avoid an import cycle).
+    """
+    from .optimizers import optimizers
+
+    return optimizers()
 
 
 def optimizer_named(name: str, optimizers: dict | None = None) -> Optimizer:

@@ -1,0 +1,443 @@
+"""Optimizers beyond the paper's greedy, and the bound every plan reports.
+
+- ``orientation-greedy``: greedy with devaluation like ``paper-greedy``, but each round every
+  position is scored under a whole orientation set (:mod:`camplace.orientations`, ≥ 64 per
+  position) around the current centre of gravity; gains are exact (``prepared.score`` with
+  the devalued weights).
+- ``lazy-greedy``, ``local-search``, ``anneal``, ``exact``: weighted maximum coverage
+  (:mod:`camplace.maxcover`) over a fixed, pruned candidate matrix (:func:`pruned_candidates`,
+  :func:`coverage_matrix`).
+
+Every optimizer here returns a :class:`StopReason` — a ``str`` (what ``planner.plan`` stores
+as the plan's stop reason, unchanged for ``paper-greedy``) carrying ``details``: the upper
+bound, the single-failure coverage and the optimizer's options, which
+:func:`camplace.export.plan_document` writes into plan.json.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .camera import look_at
+from .coverage import importance_centre
+from .orientations import OrientationSpec, all_candidate_poses, candidate_poses, cluster_centres, orientation_sets
+from .planner import GreedyOptimizer, PlannedCamera
+from .progress import report
+from .selection import CandidatePoses, CoverageMatrix, merge_columns
+
+
+class StopReason(str):
+    """The stop reason string, with ``details`` (dict) for plan.json."""
+
+    def __new__(cls, text, details=None):
+        obj = super().__new__(cls, text)
+        obj.details = dict(details or {})
+        return obj
+
+
+# ---------------------------------------------------------------------------------------------
+# The coverage matrix.
+
+
+def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
+    """Bool (P, L): which of the pairs ``live_idx`` each pose sees — ``prepared.seen`` restricted
+    to those pairs. For the sight-line methods only the table bytes holding them are unpacked."""
+    table = prepared.table
+    method = prepared.method
+    if table is None or not hasattr(method, "half_size"):
+        return prepared.seen(list(poses), rows=rows)[:, live_idx]
+    from .sight_lines import frustum_masks
+
+    cell, support = prepared.cell, prepared.support
+    centers_u = cell.grid.centers_of(support.union)
+    frus = frustum_masks(cell.camera, list(poses), centers_u, method.half_size(cell))
+    rows = np.asarray(rows)
+    out = np.zeros((len(poses), len(live_idx)), bool)
+    offsets = support.offsets
+    for t in range(support.steps):
+        a, b = np.searchsorted(live_idx, [offsets[t], offsets[t + 1]])
+        if a == b:
+            continue
+        local = live_idx[a:b] - offsets[t]
+        live_bytes = np.unique(local >> 3)
+        bits = np.unpackbits(table.bits[t][rows][:, live_bytes], axis=1).astype(bool)
+        bits = bits[:, np.searchsorted(live_bytes, local >> 3) * 8 + (local & 7)]
+        out[:, a:b] = bits & frus[:, support.pair_union[offsets[t] + local]]
+    return out
+
+
+def coverage_matrix(prepared, weights, candidates: CandidatePoses, progress=None, batch: int = 256,
+                    total: float | None = None) -> CoverageMatrix:
+    """The :class:`CoverageMatrix` of ``candidates`` over the pairs with weight > 0.
+
+    ``prepared.seen`` (for ``embree``/``voxel`` its table bits, only the live pairs unpacked) in
+    batches of ``batch`` poses; identical pairs are merged batch-free by their packed
+    signatures, then :func:`camplace.selection.merge_columns` numbers the groups. ``total``
+    (default Σ weights) is the importance coverage is a fraction of.
+    """
+    weights = np.asarray(weights, np.float64)
+    total = float(weights.sum()) if total is None else float(total)
+    live_idx = np.nonzero(weights > 0)[0]
+    n = len(candidates)
+    if len(live_idx) == 0 or n == 0:
+        return CoverageMatrix(candidates, np.zeros((n, 0), bool), np.zeros(0), total, np.full(len(weights), -1, np.int64))
+    packed = np.zeros((len(live_idx), (n + 7) // 8), np.uint8)
+    for start in range(0, n, batch):
+        report(progress, "coverage matrix", start, n)
+        stop = min(start + batch, n)
+        part = _seen_live(prepared, candidates.poses[start:stop], candidates.position_index[start:stop], live_idx)
+        # Bits of row start..stop-1 (start is a multiple of 8 when batch is).
+        packed[:, start // 8:(stop + 7) // 8] = np.packbits(part.T, axis=1)
+    report(progress, "coverage matrix", n, n)
+    # Pairs with the same signature are one column; merge them before unpacking the matrix.
+    sig, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    w_sig = np.bincount(inverse, weights=weights[live_idx], minlength=len(sig))
+    seen_sig = np.unpackbits(sig, axis=1, count=n).T.astype(bool)                # (N, U)
+    seen, group_weights, group_of_sig = merge_columns(seen_sig, w_sig)
+    group_of_pair = np.full(len(weights), -1, np.int64)
+    group_of_pair[live_idx] = group_of_sig[inverse]
+    return CoverageMatrix(candidates, seen, group_weights, total, group_of_pair)
+
+
+def pruned_candidates(prepared, weights, spec: OrientationSpec | None = None, max_rows: int = 2048,
+                      per_position: int = 2, extra=()) -> CandidatePoses:
+    """Candidate poses for the matrix optimizers, pruned to at most ``max_rows`` (+ ``extra``).
+
+    Every (position, orientation) of :func:`camplace.orientations.all_candidate_poses` is scored
+    once with ``prepared.score``; kept are each position's best ``per_position`` orientations,
+    then the best remaining pairs overall up to ``max_rows``, then ``extra`` ((pose, position,
+    label) — e.g. paper-greedy's picks), in that order.
+    """
+    sets, labels = all_candidate_poses(prepared, weights, spec)
+    scores = prepared.score(sets, weights)                                  # (K, C)
+    valid = np.array([[p is not None for p in s] for s in sets])
+    scores = np.where(valid, scores, -np.inf)
+    k_n, c_n = scores.shape
+    chosen = np.zeros(scores.shape, bool)
+    order = np.argsort(-scores, axis=0, kind="stable")[:per_position]      # best orientations per position
+    for c in range(c_n):
+        for k in order[:, c]:
+            if np.isfinite(scores[k, c]) and scores[k, c] > 0:
+                chosen[k, c] = True
+    flat = np.argsort(-scores.ravel(), kind="stable")
+    budget = max_rows - int(chosen.sum())
+    for idx in flat:
+        if budget <= 0:
+            break
+        k, c = divmod(int(idx), c_n)
+        if chosen[k, c] or not np.isfinite(scores[k, c]) or scores[k, c] <= 0:
+            continue
+        chosen[k, c] = True
+        budget -= 1
+    keep = sorted(zip(*np.nonzero(chosen)), key=lambda kc: (kc[1], kc[0]))
+    base = candidate_poses(sets, labels, keep)
+    if not extra:
+        return base
+    return CandidatePoses(np.concatenate([base.position_index, np.array([e[1] for e in extra], np.int64)]),
+                          base.poses + tuple(e[0] for e in extra), base.labels + tuple(e[2] for e in extra))
+
+
+# ---------------------------------------------------------------------------------------------
+# Bounds and details.
+
+
+def _maxcover():
+    from . import maxcover
+    return maxcover
+
+
+def _cameras(m: CoverageMatrix, rows, total_weights) -> list:
+    """PlannedCameras of matrix rows in greedy order (largest marginal gain first)."""
+    rows, ordered = list(rows), []
+    while rows:
+        gains = m.gains(ordered)
+        best = max(rows, key=lambda r: (gains[r], -r))
+        ordered.append(best)
+        rows.remove(best)
+    out = []
+    for i, r in enumerate(ordered):
+        cov = m.coverage(ordered[:i + 1])
+        prev = m.coverage(ordered[:i])
+        out.append(PlannedCamera(f"CamPlace_Camera_{i + 1}", m.candidates.poses[r], cov - prev, cov,
+                                 int(m.candidates.position_index[r])))
+    return out
+
+
+def _bound_entry(value, kind, coverage, over, seconds) -> dict:
+    value = min(1.0, max(float(value), float(coverage)))
+    within = 100.0 * (value - coverage) / value if value > 0 else 0.0
+    return {"value": value, "kind": kind, "within_pct": within, "over": over, "seconds": seconds}
+
+
+def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True) -> dict:
+    """upper_bound (over the rows of ``m``), single-failure and redundant coverage of ``rows``."""
+    mc = _maxcover()
+    t0 = time.perf_counter()
+    cov = m.coverage(rows)
+    value, kind = mc.upper_bound(m, list(rows), k, use_lp=use_lp)
+    out = {"upper_bound": _bound_entry(value, kind, cov, over, time.perf_counter() - t0),
+           "single_failure_coverage": float(mc.single_failure_coverage(m, list(rows))),
+           "matrix": {"rows": int(m.size[0]), "groups": int(m.size[1])}}
+    if redundancy > 1:
+        out["redundant_coverage"] = {"k": redundancy, "value": float(mc.redundant_coverage(m, list(rows), redundancy))}
+    return out
+
+
+def residual_details(prepared, weights, cameras, candidates: CandidatePoses, over, redundancy=1) -> dict:
+    """The bound for a greedy plan without a full matrix: f(S) + UB of the *residual* matrix.
+
+    For any k poses T of ``candidates``, f(T) ≤ f(T ∪ S) = f(S) + g_S(T), where g_S is the
+    coverage of what the plan's cameras S leave unseen; g_S's matrix has only the unseen
+    pairs as columns (few, for a good plan), so it is cheap. The single-failure coverage uses
+    the matrix of the plan's own cameras.
+    """
+    mc = _maxcover()
+    t0 = time.perf_counter()
+    total = float(weights.sum())
+    k = len(cameras)
+    own = CandidatePoses(np.array([c.candidate for c in cameras], np.int64), tuple(c.pose for c in cameras),
+                         tuple("plan" for _ in cameras))
+    m_own = coverage_matrix(prepared, weights, own)
+    seen = m_own.seen_pairs(range(k))
+    cov = m_own.coverage(range(k))
+    residual = np.where(seen, 0.0, weights)
+    allc = CandidatePoses(np.concatenate([candidates.position_index, own.position_index]),
+                          candidates.poses + own.poses, candidates.labels + own.labels)
+    m_res = coverage_matrix(prepared, residual, allc, total=total)
+    sel = list(range(len(candidates), len(allc)))
+    if m_res.size[1] == 0:
+        value, kind = cov, "exact (nothing left unseen by any candidate)"
+    else:
+        ub, kind = mc.upper_bound(m_res, sel, k, use_lp=True)
+        value, kind = cov + ub, f"{kind}, residual"
+    out = {"upper_bound": _bound_entry(value, kind, cov, over, time.perf_counter() - t0),
+           "single_failure_coverage": float(mc.single_failure_coverage(m_own, list(range(k)))) if k else 0.0,
+           "matrix": {"rows": int(m_res.size[0]), "groups": int(m_res.size[1])}}
+    if redundancy > 1:
+        out["redundant_coverage"] = {"k": redundancy, "value": float(mc.redundant_coverage(m_own, list(range(k)),
+                                                                                          redundancy))}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The optimizers.
+
+
+class _Options:
+    def __init__(self, redundancy: int = 1, time_limit: float = 120.0, seed: int = 0, min_cameras: bool = False,
+                 max_rows: int = 2048, bound: bool = True, spec: OrientationSpec | None = None):
+        self.redundancy = int(redundancy)
+        self.time_limit = float(time_limit)
+        self.seed = int(seed)
+        self.min_cameras = bool(min_cameras)
+        self.max_rows = int(max_rows)
+        self.bound = bool(bound)
+        self.spec = spec or OrientationSpec()
+
+    def options(self) -> dict:
+        return {"redundancy": self.redundancy, "time_limit_s": self.time_limit, "seed": self.seed,
+                "min_cameras": self.min_cameras, "max_rows": self.max_rows}
+
+
+class PaperGreedy(_Options, GreedyOptimizer):
+    """``paper-greedy`` exactly as :class:`camplace.planner.GreedyOptimizer` (same cameras, same
+    stop reason), plus the bound over every pose it considered (each position aimed at each
+    round's centre of gravity) and the single-failure coverage."""
+
+    name = "paper-greedy"
+
+    def select(self, prepared, weights, max_cameras, target, progress=None):
+        cameras, stop = GreedyOptimizer.select(self, prepared, weights, max_cameras, target, progress)
+        details = {"optimizer_options": self.options()}
+        if self.bound and cameras and prepared.table is not None:
+            cell, support = prepared.cell, prepared.support
+            rows, poses, labels = [], [], []
+            remaining = np.asarray(weights, np.float64).copy()
+            for r, cam in enumerate(cameras):
+                centre = importance_centre(cell.grid, support, remaining)
+                for c, p in enumerate(prepared.candidates):
+                    if np.linalg.norm(p - centre) > 1e-9:
+                        rows.append(c)
+                        poses.append(look_at(p, centre))
+                        labels.append(f"round{r + 1}")
+                remaining[prepared.seen([cam.pose], rows=[cam.candidate])[0]] = 0.0
+            cands = CandidatePoses(np.array(rows, np.int64), tuple(poses), tuple(labels))
+            over = (f"every set of {len(cameras)} of the {len(cands)} poses paper-greedy considered "
+                    f"({len(prepared.candidates)} positions, each aimed at each round's centre of gravity)")
+            details.update(residual_details(prepared, weights, cameras, cands, over, self.redundancy))
+        return cameras, StopReason(stop, details)
+
+
+class OrientationGreedy(_Options):
+    """``orientation-greedy``: greedy with devaluation over an orientation set per position.
+
+    Each round the orientation set (:func:`camplace.orientations.orientation_sets`) is built
+    around the centre of gravity of what is still unseen, with octant clusters of it, and
+    every (position, orientation) is scored with the devalued weights — exact marginal gains.
+    Set 0 is the paper's look-at; ties go to the lowest set, then the lowest position.
+    """
+
+    name = "orientation-greedy"
+
+    def select(self, prepared, weights, max_cameras, target, progress=None):
+        cell, support = prepared.cell, prepared.support
+        total = float(weights.sum())
+        remaining = np.asarray(weights, np.float64).copy()
+        cameras, stop, considered = [], "max_cameras", []
+        t_search = 0.0
+        for k in range(max_cameras):
+            report(progress, "orientation greedy", k, max_cameras)
+            t0 = time.perf_counter()
+            centre = importance_centre(cell.grid, support, remaining)
+            if centre is None:
+                stop = "target"
+                break
+            sets, labels = orientation_sets(prepared.candidates, centre, cell.camera, self.spec,
+                                            cluster_centres(cell.grid, support, remaining))
+            scores = prepared.score(sets, remaining)
+            valid = np.array([[p is not None for p in s] for s in sets])
+            scores = np.where(valid, scores, -np.inf)
+            best = int(np.argmax(scores))           # row-major: lowest set first, then lowest position
+            kb, cb = divmod(best, scores.shape[1])
+            t_search += time.perf_counter() - t0
+            considered.append((sets, labels, scores))
+            if scores[kb, cb] <= 0:
+                stop = "no_gain"
+                break
+            pose = sets[kb][cb]
+            seen = prepared.seen([pose], rows=[cb])[0]
+            gain = float(remaining[seen].sum()) / total
+            remaining[seen] = 0.0
+            coverage = 1.0 - float(remaining.sum()) / total
+            cameras.append(PlannedCamera(f"CamPlace_Camera_{k + 1}", pose, gain, coverage, cb))
+            if coverage >= target - 1e-12:
+                stop = "target"
+                break
+        report(progress, "orientation greedy", max_cameras, max_cameras)
+        details = {"optimizer_options": self.options(), "orientations_per_position": len(considered[0][0]) if considered
+                   else 0, "search_seconds": t_search}
+        if self.bound and cameras:
+            # Bound over the orientation sets of every round; rows pruned to each round's best
+            # orientation per position would not be a bound, so every considered pose with a
+            # residual gain enters (the residual has few pairs: the matrix stays small).
+            details.update(self._bound(prepared, weights, cameras, considered))
+        return cameras, StopReason(stop, details)
+
+    def _bound(self, prepared, weights, cameras, considered):
+        """f(S) + the sum of the k largest residual gains over every pose considered (submodular
+        bound at the final selection; gains from one ``prepared.score`` call per round's sets)."""
+        mc = _maxcover()
+        t0 = time.perf_counter()
+        total = float(weights.sum())
+        k = len(cameras)
+        own = CandidatePoses(np.array([c.candidate for c in cameras], np.int64), tuple(c.pose for c in cameras),
+                             tuple("plan" for _ in cameras))
+        m_own = coverage_matrix(prepared, weights, own)
+        cov = m_own.coverage(range(k))
+        residual = np.where(m_own.seen_pairs(range(k)), 0.0, weights)
+        gains = np.concatenate([prepared.score(sets, residual).ravel() for sets, _, _ in considered]) / total
+        top = float(np.sort(gains)[::-1][:k].sum())
+        n_poses = sum(len(s) * len(s[0]) for s, _, _ in considered)
+        over = (f"every set of {k} of the {n_poses} (position, orientation) poses orientation-greedy scored "
+                f"({len(considered)} rounds)")
+        return {"upper_bound": _bound_entry(cov + top, "submodular, residual (top-k gains at the plan)", cov, over,
+                                            time.perf_counter() - t0),
+                "single_failure_coverage": float(mc.single_failure_coverage(m_own, list(range(k)))),
+                **({"redundant_coverage": {"k": self.redundancy, "value": float(
+                    mc.redundant_coverage(m_own, list(range(k)), self.redundancy))}} if self.redundancy > 1 else {})}
+
+
+class MatrixOptimizer(_Options):
+    """Base of the optimizers over the pruned candidate matrix."""
+
+    name = "matrix"
+
+    def _solve(self, m, k, target):
+        raise NotImplementedError
+
+    def select(self, prepared, weights, max_cameras, target, progress=None):
+        mc = _maxcover()
+        t0 = time.perf_counter()
+        greedy_cams, _ = GreedyOptimizer().select(prepared, weights, max_cameras, target)
+        extra = [(c.pose, c.candidate, "paper-greedy") for c in greedy_cams]
+        cands = pruned_candidates(prepared, weights, self.spec, self.max_rows, extra=extra)
+        m = coverage_matrix(prepared, weights, cands, progress)
+        t_matrix = time.perf_counter() - t0
+        proof = None
+        if self.min_cameras:
+            count, sel, proof = mc.min_cameras(m, target, max_cameras, time_limit=self.time_limit)
+            k = len(sel.chosen)
+        else:
+            # The camera count greedy stops at (the target), then the optimizer for that count.
+            lazy = mc.lazy_greedy(m, max_cameras, target=target, redundancy=self.redundancy)
+            k = len(lazy.chosen) if lazy.coverage >= target - 1e-12 else max_cameras
+            sel = self._solve(m, k, target, lazy)
+        cameras = _cameras(m, sel.chosen, weights)
+        cov = m.coverage(sel.chosen)
+        if cov >= target - 1e-12:
+            stop = "target"
+        elif len(sel.chosen) < max_cameras:
+            stop = "no_gain"
+        else:
+            stop = "max_cameras"
+        if sel.proven_optimal:
+            stop += "; optimal"
+        elif sel.upper_bound is not None and sel.upper_bound > 0:
+            stop += f"; gap {100 * max(0.0, sel.upper_bound - sel.coverage) / sel.upper_bound:.3g} %"
+        details = {"optimizer_options": self.options(), "status": sel.status, "proven_optimal": bool(sel.proven_optimal),
+                   "evaluations": int(sel.evaluations), "solve_seconds": float(sel.seconds), "matrix_seconds": t_matrix}
+        if proof is not None:
+            details["min_cameras"] = {"count": count, "target": target, "proof": proof}
+        if self.bound and cameras:
+            over = (f"every set of {len(sel.chosen)} of the {len(cands)} candidate poses of the pruned matrix "
+                    f"({len(prepared.candidates)} positions x orientations, pruned by single-camera score, "
+                    f"plus paper-greedy's picks)")
+            details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy))
+        return cameras, StopReason(stop, details)
+
+
+class LazyGreedy(MatrixOptimizer):
+    """``lazy-greedy``: CELF greedy over the pruned candidate matrix."""
+
+    name = "lazy-greedy"
+
+    def _solve(self, m, k, target, lazy):
+        return lazy if len(lazy.chosen) <= k else _maxcover().lazy_greedy(m, k, target=target, redundancy=self.redundancy)
+
+
+class LocalSearch(MatrixOptimizer):
+    """``local-search``: lazy greedy, then best-improvement swaps."""
+
+    name = "local-search"
+
+    def _solve(self, m, k, target, lazy):
+        start = _maxcover().lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
+        return _maxcover().local_search(m, start.chosen, redundancy=self.redundancy)
+
+
+class Anneal(MatrixOptimizer):
+    """``anneal``: simulated annealing from lazy greedy (seeded)."""
+
+    name = "anneal"
+
+    def _solve(self, m, k, target, lazy):
+        start = _maxcover().lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
+        return _maxcover().anneal(m, start.chosen, seed=self.seed, redundancy=self.redundancy)
+
+
+class Exact(MatrixOptimizer):
+    """``exact``: the integer programme (HiGHS) with a time limit; the stop reason says optimal
+    or the remaining gap."""
+
+    name = "exact"
+
+    def _solve(self, m, k, target, lazy):
+        return _maxcover().exact(m, k, time_limit=self.time_limit, redundancy=self.redundancy)
+
+
+def optimizers() -> dict:
+    """{name: optimizer} of this module (default options)."""
+    return {o.name: o for o in (PaperGreedy(), OrientationGreedy(), LazyGreedy(), LocalSearch(), Anneal(), Exact())}
