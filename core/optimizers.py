@@ -350,6 +350,9 @@ class OrientationGreedy(_Options):
                     mc.redundant_coverage(m_own, list(range(k)), self.redundancy))}} if self.redundancy > 1 else {})}
 
 
+_MATRICES: dict = {}     # the last matrix built (one entry: a few hundred MB at most)
+
+
 class MatrixOptimizer(_Options):
     """Base of the optimizers over the pruned candidate matrix."""
 
@@ -361,10 +364,20 @@ class MatrixOptimizer(_Options):
     def select(self, prepared, weights, max_cameras, target, progress=None):
         mc = _maxcover()
         t0 = time.perf_counter()
-        greedy_cams, _ = GreedyOptimizer().select(prepared, weights, max_cameras, target)
-        extra = [(c.pose, c.candidate, "paper-greedy") for c in greedy_cams]
-        cands = pruned_candidates(prepared, weights, self.spec, self.max_rows, extra=extra)
-        m = coverage_matrix(prepared, weights, cands, progress)
+        # One matrix per (prepared cell, weights, size), shared by every matrix optimizer and camera
+        # count: built with paper-greedy's picks for the largest count asked so far (its picks for
+        # fewer cameras are a prefix of those when it stops at max_cameras).
+        key = (id(prepared), hash(np.asarray(weights).tobytes()), self.max_rows, self.spec, float(target))
+        hit = _MATRICES.get(key)
+        if hit is not None and hit[0] >= max_cameras and hit[1] is prepared:
+            cands, m = hit[2], hit[3]
+        else:
+            greedy_cams, _ = GreedyOptimizer().select(prepared, weights, max_cameras, target)
+            extra = [(c.pose, c.candidate, "paper-greedy") for c in greedy_cams]
+            cands = pruned_candidates(prepared, weights, self.spec, self.max_rows, extra=extra)
+            m = coverage_matrix(prepared, weights, cands, progress)
+            _MATRICES.clear()
+            _MATRICES[key] = (max_cameras, prepared, cands, m)
         t_matrix = time.perf_counter() - t0
         proof = None
         if self.min_cameras:

@@ -1,0 +1,86 @@
+"""Benchmark of the optimizers on the UR3 and Panda sample cells (docs/optimizers.md).
+
+    .venv/bin/python benchmarks/optimizers.py [--cells ur3,panda] [--counts 1,2,3,4] [--exact-limit 60]
+
+For each cell (prepared once, through the disk cache) and camera count: coverage, selection
+time, the upper bound and the single-failure coverage of paper-greedy, orientation-greedy,
+local-search and exact (target 1.0, so every optimizer uses the full count). The greedy
+optimizers are prefix-consistent, so orientation-greedy is run once at the largest count and
+its prefixes give the smaller counts (its bound is then reported at the largest count only).
+Results: benchmarks/results/optimizers.json.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CELLS = {"ur3": ROOT / "sample_scenes" / "ur3_cell" / "cell.toml", "panda": ROOT / "sample_scenes" / "panda_cell" / "cell.toml"}
+
+
+def row(plan, k, extra=None):
+    d = getattr(plan.stop_reason, "details", {})
+    b = d.get("upper_bound") or {}
+    out = {"k": k, "coverage": plan.coverage, "per_camera": [c.coverage for c in plan.cameras],
+           "selection_s": plan.timings["selection"], "stop": str(plan.stop_reason),
+           "bound": b.get("value"), "bound_kind": b.get("kind"), "within_pct": b.get("within_pct"),
+           "bound_s": b.get("seconds"), "bound_over": b.get("over"), "single_failure": d.get("single_failure_coverage"),
+           "details": {x: d[x] for x in ("search_seconds", "matrix_seconds", "solve_seconds", "status", "proven_optimal",
+                                          "matrix", "orientations_per_position") if x in d}}
+    out.update(extra or {})
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cells", default="ur3,panda")
+    ap.add_argument("--counts", default="1,2,3,4")
+    ap.add_argument("--exact-limit", type=float, default=60.0)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers.json")
+    args = ap.parse_args()
+    from camplace.cache import DiskCache
+    from camplace.cellfile import load_cell
+    from camplace.optimizers import Exact, LocalSearch, OrientationGreedy, PaperGreedy
+    from camplace.pipeline import default_cache_dir, importance_for, prepare_cell
+    from camplace.planner import plan
+
+    counts = [int(c) for c in args.counts.split(",")]
+    results = json.loads(args.out.read_text()) if args.out.exists() else {}
+    for name in args.cells.split(","):
+        cell = load_cell(CELLS[name], {"threads": 2})
+        t0 = time.perf_counter()
+        prepared = prepare_cell(cell, DiskCache(default_cache_dir()))
+        imp = importance_for(prepared)
+        res = {"prepare_s": time.perf_counter() - t0, "cache": prepared.timings.get("cache"),
+               "candidates": int(len(prepared.candidates)), "support_pairs": prepared.support.pairs, "rows": []}
+        print(name, "prepared", res["prepare_s"], flush=True)
+
+        def run(opt, k):
+            p = plan(prepared, imp, max_cameras=k, target_coverage=1.0, optimizer=opt)
+            r = row(p, k, {"optimizer": opt.name})
+            res["rows"].append(r)
+            print(name, opt.name, k, f"{100 * p.coverage:.3f}", f"{p.timings['selection']:.1f}s", r["stop"],
+                  r["bound"], r["within_pct"], r["single_failure"], flush=True)
+            return p
+
+        for k in counts:
+            run(PaperGreedy(), k)
+        og = run(OrientationGreedy(), max(counts))
+        for i, c in enumerate(og.cameras[:-1]):
+            res["rows"].append({"k": i + 1, "optimizer": "orientation-greedy", "coverage": c.coverage, "prefix": True})
+        for k in counts:
+            run(LocalSearch(), k)
+        for k in counts:
+            run(Exact(time_limit=args.exact_limit), k)
+        results[name] = res
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

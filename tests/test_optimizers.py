@@ -1,0 +1,149 @@
+"""The optimizers of camplace.optimizers on the small arm2 cell: plans, bounds, plan.json, CLI."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from camplace import maxcover
+from camplace.cellfile import load_cell
+from camplace.cli import main
+from camplace.optimizers import (Anneal, Exact, LazyGreedy, LocalSearch, OrientationGreedy, PaperGreedy,
+                                 coverage_matrix, pruned_candidates)
+from camplace.orientations import all_candidate_poses
+from camplace.pipeline import plan_cell, plan_files
+from camplace.planner import GreedyOptimizer, builtin_optimizers, plan
+
+CELL = Path(__file__).parent / "data" / "arm2_cell.toml"
+ROWS = 160                   # a small pruned matrix: the exact solver proves optimality in seconds
+FIELDS = ("optimizer", "upper_bound", "single_failure_coverage")
+
+
+@pytest.fixture(scope="module")
+def runs():
+    cell = load_cell(CELL, {"threads": 2, "max_cameras": 2, "target_coverage": 1.0})
+    opts = {"paper-greedy": PaperGreedy(), "orientation-greedy": OrientationGreedy(),
+            "lazy-greedy": LazyGreedy(max_rows=ROWS), "local-search": LocalSearch(max_rows=ROWS),
+            "anneal": Anneal(max_rows=ROWS, seed=3), "exact": Exact(max_rows=ROWS, time_limit=30)}
+    return {name: plan_cell(cell, opt) for name, opt in opts.items()}
+
+
+def test_registered():
+    names = set(builtin_optimizers())
+    assert names == {"paper-greedy", "orientation-greedy", "lazy-greedy", "local-search", "anneal", "exact"}
+
+
+def test_orientation_sets_have_64_or_more():
+    cell = load_cell(CELL, {"threads": 2})
+    run = plan_cell(cell)
+    w = run.prepared.support.gather(run.importance.importance).astype(np.float64)
+    sets, labels = all_candidate_poses(run.prepared, w)
+    assert len(sets) >= 64 and labels[0] == "cog" and len(set(labels)) == len(labels)
+    # Set 0 is the paper's look-at: paper-greedy's first camera is one of its poses.
+    cam = run.plan.cameras[0]
+    assert np.allclose(sets[0][cam.candidate].forward, cam.pose.forward, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["paper-greedy", "orientation-greedy", "lazy-greedy", "local-search", "anneal", "exact"])
+def test_each_plans_monotone_and_bounded(runs, name):
+    p = runs[name].plan
+    cov = [c.coverage for c in p.cameras]
+    assert 1 <= len(cov) <= 2 and all(0 < a <= b <= 1 + 1e-12 for a, b in zip(cov, cov[1:] + [1.0]))
+    assert p.coverage == pytest.approx(cov[-1], abs=1e-9)       # the matrix agrees with plan()'s own seen()
+    doc = plan_files(runs[name])["plan.json"]
+    for key in FIELDS:
+        assert key in doc
+    assert doc["optimizer"] == name
+    b = doc["upper_bound"]
+    assert b["value"] >= doc["coverage"] - 1e-9 and b["value"] <= 1.0 and b["within_pct"] >= 0 and b["kind"] and b["over"]
+    assert 0 <= doc["single_failure_coverage"] <= doc["coverage"] + 1e-9
+    json.dumps(doc, allow_nan=False)
+
+
+def test_local_search_and_exact_order(runs):
+    cov = {n: r.plan.coverage for n, r in runs.items()}
+    assert cov["local-search"] >= cov["lazy-greedy"] - 1e-12
+    assert "optimal" in str(runs["exact"].plan.stop_reason)
+    for name in ("lazy-greedy", "local-search", "anneal", "paper-greedy"):
+        # paper-greedy's picks are rows of the matrix, so the optimum is at least as good
+        assert cov["exact"] >= cov[name] - 1e-9, name
+    # the bound of every plan is at least the optimum over the candidates it is a bound over
+    for name in ("lazy-greedy", "local-search", "anneal", "exact"):
+        assert runs[name].plan.stop_reason.details["upper_bound"]["value"] >= cov["exact"] - 1e-9
+
+
+def test_exact_beats_all_on_one_matrix(runs):
+    run = runs["exact"]
+    p = run.prepared
+    w = p.support.gather(run.importance.importance).astype(np.float64)
+    m = coverage_matrix(p, w, pruned_candidates(p, w, max_rows=ROWS))
+    for k in (1, 2):
+        ex = maxcover.exact(m, k, time_limit=30)
+        assert ex.proven_optimal
+        lg = maxcover.lazy_greedy(m, k)
+        ls = maxcover.local_search(m, lg.chosen)
+        an = maxcover.anneal(m, lg.chosen, seed=1)
+        assert ex.coverage >= max(lg.coverage, ls.coverage, an.coverage) - 1e-12
+        assert ls.coverage >= lg.coverage - 1e-12
+        value, _ = maxcover.upper_bound(m, list(ex.chosen), k)
+        assert value >= ex.coverage - 1e-9
+
+
+def test_paper_greedy_unchanged_but_new_fields(runs):
+    cell = runs["paper-greedy"].cell
+    prepared = runs["paper-greedy"].prepared
+    old = plan(prepared, optimizer=GreedyOptimizer())
+    new = runs["paper-greedy"].plan
+    assert [c.candidate for c in old.cameras] == [c.candidate for c in new.cameras]
+    assert [c.pose for c in old.cameras] == [c.pose for c in new.cameras]
+    assert old.coverage == new.coverage and old.stop_reason == new.stop_reason
+    from camplace.export import plan_document
+    a, b = plan_document(cell, old), plan_document(cell, new)
+    for d in (a, b):
+        d.pop("timings_s")
+    assert a["upper_bound"] is None and b["upper_bound"] is not None
+    extra = set(b) - set(a)
+    assert {k for k in a if a[k] != b[k]} <= {"upper_bound", "single_failure_coverage"} and extra <= {"optimizer_details"}
+
+
+def test_redundancy_option():
+    cell = load_cell(CELL, {"threads": 2, "max_cameras": 3, "target_coverage": 1.0})
+    run = plan_cell(cell, LazyGreedy(max_rows=ROWS, redundancy=2))
+    doc = plan_files(run)["plan.json"]
+    assert doc["redundant_coverage"]["k"] == 2 and 0 <= doc["redundant_coverage"]["value"] <= doc["coverage"] + 1e-9
+
+
+@pytest.mark.parametrize("name", ["orientation-greedy", "lazy-greedy", "anneal"])
+def test_cli_optimizers(tmp_path, capsys, name):
+    code = main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--no-cache", "--optimizer", name,
+                 "--max-cameras", "2", "--seed", "2", "--time-limit", "20"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "bound: within" in out.out and "of the best possible with these candidates" in out.out
+    doc = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert doc["optimizer"] == name and doc["upper_bound"]["value"] >= doc["coverage"] - 1e-9
+
+
+def test_cli_paper_greedy_prints_bound(tmp_path, capsys):
+    code = main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--no-cache"])
+    out = capsys.readouterr()
+    assert code == 0, out.err and "bound: within" in out.out
+    doc = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert doc["optimizer"] == "paper-greedy" and doc["upper_bound"]["kind"]
+
+
+def test_cli_min_cameras(tmp_path, capsys):
+    code = main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--no-cache", "--min-cameras",
+                 "--target-coverage", "0.95", "--max-cameras", "3", "--time-limit", "20"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "min cameras:" in out.out
+    doc = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert doc["optimizer"] == "exact" and doc["min_cameras"]["proof"] and doc["min_cameras"]["count"] == len(doc["cameras"])
+
+
+def test_cli_bad_options(tmp_path, capsys):
+    assert main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--redundancy", "0"]) == 2
+    assert main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--min-cameras", "--optimizer", "paper-greedy"]) == 2
+    capsys.readouterr()
