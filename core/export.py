@@ -79,13 +79,24 @@ def _optimizer_fields(plan) -> dict:
     out = {"upper_bound": None if bound is None else {
                "value": _fraction(bound["value"]), "kind": bound["kind"],
                "within_pct": None if bound.get("within_pct") is None else round(float(bound["within_pct"]), 6),
-               "over": bound.get("over"), "seconds": round(float(bound.get("seconds", 0.0)), 4)},
+               "over": bound.get("over")},
            "single_failure_coverage": _fraction(details.pop("single_failure_coverage", None))}
+    for key in [k for k in details if k.endswith("_seconds")]:
+        details.pop(key)                       # timings: in timings_s (see _optimizer_timings)
     for key in ("redundant_coverage", "min_cameras"):
         if key in details:
             out[key] = details.pop(key)
     if details:
         out["optimizer_details"] = details
+    return out
+
+
+def _optimizer_timings(plan) -> dict:
+    """The optimizer's own timings (s): ``upper_bound`` (the bound's cost) and ``*_seconds`` details."""
+    details = getattr(plan.stop_reason, "details", None) or {}
+    out = {k[:-len("_seconds")]: v for k, v in details.items() if k.endswith("_seconds")}
+    if details.get("upper_bound"):
+        out["upper_bound"] = details["upper_bound"].get("seconds", 0.0)
     return out
 
 
@@ -120,7 +131,7 @@ def plan_document(cell, plan, kind: str = "plan") -> dict:
         "steps": cell.steps,
         "times_s": [round(float(t), 9) for t in cell.times],
         "timings_s": {k: ((round(float(v), 4) if math.isfinite(float(v)) else None) if isinstance(v, (int, float)) else v)
-                      for k, v in plan.timings.items()},
+                      for k, v in {**plan.timings, **_optimizer_timings(plan)}.items()},
         "versions": versions(),
     }
 
