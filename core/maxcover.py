@@ -440,6 +440,8 @@ def exact(m, k, time_limit=120.0, redundancy=1) -> Selection:
             f"highs:{h.modelStatusToString(model_status)}"
         if r == 1:
             ub = min(ub, max(coverage, submodular_bound(m, chosen, k)))
+            if warm.upper_bound is not None and len(warm.chosen) == k:
+                ub = min(ub, max(coverage, warm.upper_bound))
     return Selection(tuple(sorted(chosen)), coverage, status, proven_optimal=optimal,
                      upper_bound=ub, evaluations=warm.evaluations,
                      seconds=time.perf_counter() - t0)
