@@ -37,6 +37,7 @@ _MISSING_HIGHS = "the exact optimizer needs highspy (pip install highspy); choos
 _CHUNK_ELEMENTS = 1 << 23          # ~64 MB of float64 per chunk of rows in the products
 _REACH = 1e-12                     # coverage >= target - _REACH counts as reaching it
 _BOUND_SLACK = 1e-7                # solver bounds are trusted to this tolerance
+_PRESOLVE_MAX_NNZ = 2_000_000      # larger integer programmes are solved without HiGHS presolve
 
 
 @dataclass(frozen=True)
@@ -386,6 +387,10 @@ def _model(m, k, r, integer, time_limit):
         integrality[:n] = int(highspy.HighsVarType.kInteger)
         if r >= 2:
             integrality[n:] = int(highspy.HighsVarType.kInteger)
+    if integer and nnz > _PRESOLVE_MAX_NNZ:
+        # measured: on N=2000, G=50,000 (30M entries) the MIP presolve ran ~400 s past a 60 s
+        # limit; without it the overrun was ~40 s
+        h.setOptionValue("presolve", "off")
     status = h.passModel(n + g, g + 1, nnz, int(highspy.MatrixFormat.kColwise),
                          int(highspy.ObjSense.kMaximize), 0.0, cost, col_lower, col_upper,
                          row_lower, row_upper, start, index, value, integrality)
