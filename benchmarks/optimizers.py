@@ -23,7 +23,7 @@ CELLS = {"ur3": ROOT / "sample_scenes" / "ur3_cell" / "cell.toml", "panda": ROOT
 
 
 def row(plan, k, extra=None):
-    d = getattr(plan.stop_reason, "details", {})
+    d = plan.details
     b = d.get("upper_bound") or {}
     out = {"k": k, "coverage": plan.coverage, "per_camera": [c.coverage for c in plan.cameras],
            "selection_s": plan.timings["selection"], "stop": str(plan.stop_reason),

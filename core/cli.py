@@ -146,7 +146,7 @@ def cmd_plan(args, bar) -> int:
         bar.close()
     if not args.quiet:
         _print_cameras(run.plan)
-        details = getattr(run.plan.stop_reason, "details", {})
+        details = run.plan.details
         bound = details.get("upper_bound")
         if bound:
             print(f"bound: within {bound['within_pct']:.3g} % of the best possible with these candidates "

@@ -74,7 +74,7 @@ def _optimizer_fields(plan) -> dict:
     """``upper_bound``, ``single_failure_coverage`` (null where the optimizer gave none, e.g. a
     plain :class:`~camplace.planner.GreedyOptimizer` or an evaluation) and, where given,
     ``redundant_coverage``, ``min_cameras`` and ``optimizer_details`` (see docs/formats.md)."""
-    details = dict(getattr(plan.stop_reason, "details", None) or {})
+    details = dict(plan.details)
     bound = details.pop("upper_bound", None)
     out = {"upper_bound": None if bound is None else {
                "value": _fraction(bound["value"]), "kind": bound["kind"],
@@ -93,7 +93,7 @@ def _optimizer_fields(plan) -> dict:
 
 def _optimizer_timings(plan) -> dict:
     """The optimizer's own timings (s): ``upper_bound`` (the bound's cost) and ``*_seconds`` details."""
-    details = getattr(plan.stop_reason, "details", None) or {}
+    details = plan.details
     out = {k[:-len("_seconds")]: v for k, v in details.items() if k.endswith("_seconds")}
     if details.get("upper_bound"):
         out["upper_bound"] = details["upper_bound"].get("seconds", 0.0)
@@ -125,7 +125,7 @@ def plan_document(cell, plan, kind: str = "plan") -> dict:
                     for c in plan.cameras],
         "coverage": _fraction(plan.coverage),
         "coverage_per_step": [_fraction(v) for v in plan.coverage_per_step],
-        "stop_reason": str(plan.stop_reason),
+        "stop_reason": plan.stop_reason,
         "optimizer": plan.optimizer,
         **_optimizer_fields(plan),
         "steps": cell.steps,

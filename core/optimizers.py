@@ -8,14 +8,14 @@
   (:mod:`camplace.maxcover`) over a fixed, pruned candidate matrix (:func:`pruned_candidates`,
   :func:`coverage_matrix`).
 
-Every optimizer here returns a :class:`StopReason` — a ``str`` (what ``planner.plan`` stores
-as the plan's stop reason, unchanged for ``paper-greedy``) carrying ``details``: the upper
-bound, the single-failure coverage and the optimizer's options, which
-:func:`camplace.export.plan_document` writes into plan.json.
+Every optimizer returns, beside its cameras and stop reason, ``details`` for plan.json: the
+upper bound on the best coverage with its candidates, the single-failure coverage and its
+options (``planner.Plan.details``, written by :func:`camplace.export.plan_document`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
 
 import numpy as np
@@ -26,15 +26,6 @@ from .orientations import OrientationSpec, all_candidate_poses, candidate_poses,
 from .planner import GreedyOptimizer, PlannedCamera
 from .progress import report
 from .selection import CandidatePoses, CoverageMatrix, merge_columns
-
-
-class StopReason(str):
-    """The stop reason string, with ``details`` (dict) for plan.json."""
-
-    def __new__(cls, text, details=None):
-        obj = super().__new__(cls, text)
-        obj.details = dict(details or {})
-        return obj
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,13 +177,14 @@ def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True) 
     return out
 
 
-def residual_details(prepared, weights, cameras, candidates: CandidatePoses, over, redundancy=1) -> dict:
-    """The bound for a greedy plan without a full matrix: f(S) + UB of the *residual* matrix.
+def residual_bound(prepared, weights, cameras, pose_sets, over, redundancy=1) -> dict:
+    """Upper bound, single-failure and redundant coverage of a plan, without a candidate matrix.
 
-    For any k poses T of ``candidates``, f(T) ≤ f(T ∪ S) = f(S) + g_S(T), where g_S is the
-    coverage of what the plan's cameras S leave unseen; g_S's matrix has only the unseen
-    pairs as columns (few, for a good plan), so it is cheap. The single-failure coverage uses
-    the matrix of the plan's own cameras.
+    For any k poses T among ``pose_sets`` (lists of orientation sets as ``prepared.score``
+    takes them), f(T) ≤ f(S ∪ T) ≤ f(S) + Σ_{t∈T} g_S(t) by submodularity, S the plan's
+    cameras and g_S(t) what pose t sees of the importance S leaves unseen. So f(S) plus the
+    k largest single gains on that residual bounds the best k-camera coverage over those
+    poses — one scoring pass per pose set, the cost of one greedy round.
     """
     mc = _maxcover()
     t0 = time.perf_counter()
@@ -201,21 +193,13 @@ def residual_details(prepared, weights, cameras, candidates: CandidatePoses, ove
     own = CandidatePoses(np.array([c.candidate for c in cameras], np.int64), tuple(c.pose for c in cameras),
                          tuple("plan" for _ in cameras))
     m_own = coverage_matrix(prepared, weights, own)
-    seen = m_own.seen_pairs(range(k))
     cov = m_own.coverage(range(k))
-    residual = np.where(seen, 0.0, weights)
-    allc = CandidatePoses(np.concatenate([candidates.position_index, own.position_index]),
-                          candidates.poses + own.poses, candidates.labels + own.labels)
-    m_res = coverage_matrix(prepared, residual, allc, total=total)
-    sel = list(range(len(candidates), len(allc)))
-    if m_res.size[1] == 0:
-        value, kind = cov, "exact (nothing left unseen by any candidate)"
-    else:
-        ub, kind = mc.upper_bound(m_res, sel, k, use_lp=True)
-        value, kind = cov + ub, f"{kind}, residual"
-    out = {"upper_bound": _bound_entry(value, kind, cov, over, time.perf_counter() - t0),
-           "single_failure_coverage": float(mc.single_failure_coverage(m_own, list(range(k)))) if k else 0.0,
-           "matrix": {"rows": int(m_res.size[0]), "groups": int(m_res.size[1])}}
+    residual = np.where(m_own.seen_pairs(range(k)), 0.0, weights)
+    gains = np.concatenate([prepared.score(sets, residual).ravel() for sets in pose_sets]) / total
+    top = float(np.sort(gains)[::-1][:k].sum())
+    out = {"upper_bound": _bound_entry(cov + top, "submodular (f(S) + k largest residual gains)", cov, over,
+                                       time.perf_counter() - t0),
+           "single_failure_coverage": float(mc.single_failure_coverage(m_own, list(range(k))))}
     if redundancy > 1:
         out["redundant_coverage"] = {"k": redundancy, "value": float(mc.redundant_coverage(m_own, list(range(k)),
                                                                                           redundancy))}
@@ -250,25 +234,21 @@ class PaperGreedy(_Options, GreedyOptimizer):
     name = "paper-greedy"
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
-        cameras, stop = GreedyOptimizer.select(self, prepared, weights, max_cameras, target, progress)
+        cameras, stop, _ = GreedyOptimizer.select(self, prepared, weights, max_cameras, target, progress)
         details = {"optimizer_options": self.options()}
         if self.bound and cameras and prepared.table is not None:
             cell, support = prepared.cell, prepared.support
-            rows, poses, labels = [], [], []
+            rounds = []
             remaining = np.asarray(weights, np.float64).copy()
-            for r, cam in enumerate(cameras):
+            for cam in cameras:
                 centre = importance_centre(cell.grid, support, remaining)
-                for c, p in enumerate(prepared.candidates):
-                    if np.linalg.norm(p - centre) > 1e-9:
-                        rows.append(c)
-                        poses.append(look_at(p, centre))
-                        labels.append(f"round{r + 1}")
+                rounds.append([[look_at(p, centre) if np.linalg.norm(p - centre) > 1e-9 else None
+                                for p in prepared.candidates]])
                 remaining[prepared.seen([cam.pose], rows=[cam.candidate])[0]] = 0.0
-            cands = CandidatePoses(np.array(rows, np.int64), tuple(poses), tuple(labels))
-            over = (f"every set of {len(cameras)} of the {len(cands)} poses paper-greedy considered "
-                    f"({len(prepared.candidates)} positions, each aimed at each round's centre of gravity)")
-            details.update(residual_details(prepared, weights, cameras, cands, over, self.redundancy))
-        return cameras, StopReason(stop, details)
+            over = (f"every set of {len(cameras)} of the {len(cameras) * len(prepared.candidates)} poses paper-greedy "
+                    f"considered ({len(prepared.candidates)} positions, each aimed at each round's centre of gravity)")
+            details.update(residual_bound(prepared, weights, cameras, rounds, over, self.redundancy))
+        return cameras, stop, details
 
 
 class OrientationGreedy(_Options):
@@ -323,34 +303,12 @@ class OrientationGreedy(_Options):
             # Bound over the orientation sets of every round; rows pruned to each round's best
             # orientation per position would not be a bound, so every considered pose with a
             # residual gain enters (the residual has few pairs: the matrix stays small).
-            details.update(self._bound(prepared, weights, cameras, considered))
-        return cameras, StopReason(stop, details)
-
-    def _bound(self, prepared, weights, cameras, considered):
-        """f(S) + the sum of the k largest residual gains over every pose considered (submodular
-        bound at the final selection; gains from one ``prepared.score`` call per round's sets)."""
-        mc = _maxcover()
-        t0 = time.perf_counter()
-        total = float(weights.sum())
-        k = len(cameras)
-        own = CandidatePoses(np.array([c.candidate for c in cameras], np.int64), tuple(c.pose for c in cameras),
-                             tuple("plan" for _ in cameras))
-        m_own = coverage_matrix(prepared, weights, own)
-        cov = m_own.coverage(range(k))
-        residual = np.where(m_own.seen_pairs(range(k)), 0.0, weights)
-        gains = np.concatenate([prepared.score(sets, residual).ravel() for sets, _, _ in considered]) / total
-        top = float(np.sort(gains)[::-1][:k].sum())
-        n_poses = sum(len(s) * len(s[0]) for s, _, _ in considered)
-        over = (f"every set of {k} of the {n_poses} (position, orientation) poses orientation-greedy scored "
-                f"({len(considered)} rounds)")
-        return {"upper_bound": _bound_entry(cov + top, "submodular, residual (top-k gains at the plan)", cov, over,
-                                            time.perf_counter() - t0),
-                "single_failure_coverage": float(mc.single_failure_coverage(m_own, list(range(k)))),
-                **({"redundant_coverage": {"k": self.redundancy, "value": float(
-                    mc.redundant_coverage(m_own, list(range(k)), self.redundancy))}} if self.redundancy > 1 else {})}
-
-
-_MATRICES: dict = {}     # the last matrix built (one entry: a few hundred MB at most)
+            n_poses = sum(len(sets) * len(sets[0]) for sets, _, _ in considered)
+            over = (f"every set of {len(cameras)} of the {n_poses} (position, orientation) poses orientation-greedy "
+                    f"scored ({len(considered)} rounds)")
+            details.update(residual_bound(prepared, weights, cameras, [sets for sets, _, _ in considered], over,
+                                          self.redundancy))
+        return cameras, stop, details
 
 
 class MatrixOptimizer(_Options):
@@ -367,17 +325,20 @@ class MatrixOptimizer(_Options):
         # One matrix per (prepared cell, weights, size), shared by every matrix optimizer and camera
         # count: built with paper-greedy's picks for the largest count asked so far (its picks for
         # fewer cameras are a prefix of those when it stops at max_cameras).
-        key = (id(prepared), hash(np.asarray(weights).tobytes()), self.max_rows, self.spec, float(target))
-        hit = _MATRICES.get(key)
-        if hit is not None and hit[0] >= max_cameras and hit[1] is prepared:
-            cands, m = hit[2], hit[3]
+        key = ("candidate matrix", hashlib.sha256(np.asarray(weights).tobytes()).hexdigest(), self.max_rows, self.spec,
+               float(target))
+        hit = prepared.memo.get(key)
+        if hit is not None and hit[0] >= max_cameras:
+            cands, m = hit[1], hit[2]
         else:
-            greedy_cams, _ = GreedyOptimizer().select(prepared, weights, max_cameras, target)
+            greedy_cams, _, _ = GreedyOptimizer().select(prepared, weights, max_cameras, target)
             extra = [(c.pose, c.candidate, "paper-greedy") for c in greedy_cams]
             cands = pruned_candidates(prepared, weights, self.spec, self.max_rows, extra=extra)
             m = coverage_matrix(prepared, weights, cands, progress)
-            _MATRICES.clear()
-            _MATRICES[key] = (max_cameras, prepared, cands, m)
+            # One matrix at a time: a few hundred MB at most.
+            for old_key in [k for k in prepared.memo if k[0] == "candidate matrix"]:
+                del prepared.memo[old_key]
+            prepared.memo[key] = (max_cameras, cands, m)
         t_matrix = time.perf_counter() - t0
         proof = None
         if self.min_cameras:
@@ -409,7 +370,7 @@ class MatrixOptimizer(_Options):
                     f"({len(prepared.candidates)} positions x orientations, pruned by single-camera score, "
                     f"plus paper-greedy's picks)")
             details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy))
-        return cameras, StopReason(stop, details)
+        return cameras, stop, details
 
 
 class LazyGreedy(MatrixOptimizer):

@@ -71,6 +71,9 @@ class Prepared:
     timings: dict = field(default_factory=dict)
     method: VisibilityMethod | None = None
     state: object = None
+    #: Data optimizers derive from this state (e.g. a pruned candidate matrix), keyed by what it
+    #: was derived from; it lives and dies with the prepared state, so nothing is global.
+    memo: dict = field(default_factory=dict)
 
     def seen(self, poses, rows=None, progress=None) -> np.ndarray:
         """Bool (P, S): support pairs each pose sees (``rows``: their candidate indices, if any)."""
@@ -166,20 +169,25 @@ class Plan:
     seen: np.ndarray            # (S,) bool: pairs seen by the set
     timings: dict
     optimizer: str = "paper-greedy"
+    #: What the optimizer reports beside the cameras (upper bound, single-failure coverage, ...);
+    #: see :class:`Optimizer` and docs/formats.md.
+    details: dict = field(default_factory=dict)
 
 
 class Optimizer(Protocol):
     """Chooses cameras among the prepared candidates.
 
-    ``select`` returns the chosen cameras in order and the stop reason: ``"target"`` (coverage
-    reached ``target``), ``"max_cameras"`` or ``"no_gain"`` (no candidate adds anything).
-    ``weights`` (S,) is the importance of every support pair; it must not be modified.
+    ``select`` returns the chosen cameras in order, the stop reason (``"target"``: coverage
+    reached ``target``, ``"max_cameras"`` or ``"no_gain"``: no candidate adds anything, with
+    optional detail after a ``;``) and a dict of details for plan.json (``upper_bound``,
+    ``single_failure_coverage``, ... — docs/formats.md; ``{}`` for none). ``weights`` (S,) is
+    the importance of every support pair; it must not be modified.
     """
 
     name: str
 
     def select(self, prepared: Prepared, weights: np.ndarray, max_cameras: int, target: float,
-               progress=None) -> tuple[list, str]:
+               progress=None) -> tuple[list, str, dict]:
         ...
 
 
@@ -220,7 +228,7 @@ class GreedyOptimizer:
                 stop = "target"
                 break
         report(progress, "greedy selection", max_cameras, max_cameras)
-        return cameras, stop
+        return cameras, stop, {}
 
 
 def builtin_optimizers() -> dict:
@@ -259,7 +267,7 @@ def plan(prepared: Prepared, importance: ImportanceMap | None = None, max_camera
     importance = importance or importance_for(prepared)
     weights = support.gather(importance.importance).astype(np.float64)
     weights.setflags(write=False)
-    cameras, stop = optimizer.select(prepared, weights, max_cameras, target, progress)
+    cameras, stop, details = optimizer.select(prepared, weights, max_cameras, target, progress)
     seen_all = np.zeros(support.pairs, bool)
     if cameras:
         rows = [c.candidate for c in cameras]
@@ -267,7 +275,7 @@ def plan(prepared: Prepared, importance: ImportanceMap | None = None, max_camera
     timings = dict(prepared.timings)
     timings["selection"] = time.perf_counter() - t_start
     return Plan(tuple(cameras), relative_coverage(weights, seen_all), coverage_per_step(support, weights, seen_all),
-                prepared.method.name, stop, seen_all, timings, optimizer.name)
+                prepared.method.name, stop, seen_all, timings, optimizer.name, dict(details))
 
 
 def evaluate(prepared: Prepared, poses, importance: ImportanceMap | None = None, names=None, progress=None) -> Plan:

@@ -70,7 +70,7 @@ def test_local_search_and_exact_order(runs):
         assert cov["exact"] >= cov[name] - 1e-9, name
     # the bound of every plan is at least the optimum over the candidates it is a bound over
     for name in ("lazy-greedy", "local-search", "anneal", "exact"):
-        assert runs[name].plan.stop_reason.details["upper_bound"]["value"] >= cov["exact"] - 1e-9
+        assert runs[name].plan.details["upper_bound"]["value"] >= cov["exact"] - 1e-9
 
 
 def test_exact_beats_all_on_one_matrix(runs):
