@@ -16,7 +16,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 CELLS = {"ur3": ROOT / "sample_scenes" / "ur3_cell" / "cell.toml", "panda": ROOT / "sample_scenes" / "panda_cell" / "cell.toml"}
