@@ -38,6 +38,14 @@ _CHUNK_ELEMENTS = 1 << 23          # ~64 MB of float64 per chunk of rows in the 
 _REACH = 1e-12                     # coverage >= target - _REACH counts as reaching it
 _BOUND_SLACK = 1e-7                # solver bounds are trusted to this tolerance
 _PRESOLVE_MAX_NNZ = 2_000_000      # larger integer programmes are solved without HiGHS presolve
+#: Peak bytes HiGHS needs per matrix entry of the max-coverage programme (measured: 3.7 GB for
+#: N = 2,000 x G = 50,000 at density 0.3, i.e. 30 M entries, ~123 B each; rounded up).
+HIGHS_BYTES_PER_ENTRY = 150
+
+
+def model_bytes(m) -> int:
+    """Estimated peak bytes of the max-coverage programme of ``m`` in HiGHS (from its entry count)."""
+    return int((int(m.seen.sum()) + 2 * m.seen.shape[1] + m.seen.shape[0]) * HIGHS_BYTES_PER_ENTRY)
 
 
 @dataclass(frozen=True)
@@ -340,12 +348,16 @@ def _highs():
     return highspy, h
 
 
-def _model(m, k, r, integer, time_limit):
+def _model(m, k, r, integer, time_limit, memory_limit_bytes=None):
     """Pass the max-coverage programme to a new HiGHS instance.
 
     Columns: x_0..x_{N-1} (binary when ``integer``), y_0..y_{G-1} (in [0, 1]; binary for r >= 2,
     where a fractional y would credit a group seen by fewer than r cameras). Rows: for each g
     ``r*y_g - sum_{n sees g} x_n <= 0``; then ``sum x_n = k``. Objective: max sum w_g/total y_g."""
+    if memory_limit_bytes is not None and model_bytes(m) > memory_limit_bytes:
+        raise CellError(f"the max-coverage programme of {m.seen.shape[0]} candidates x {m.seen.shape[1]} importance groups "
+                        f"needs about {model_bytes(m) / 1e9:.1f} GB in HiGHS, above the {memory_limit_bytes / 1e9:.1f} GB "
+                        f"left for it; choose local-search or lazy-greedy, or raise planner.memory_limit_gb")
     highspy, h = _highs()
     n, g = m.seen.shape
     h.setOptionValue("output_flag", False)
@@ -399,7 +411,7 @@ def _model(m, k, r, integer, time_limit):
     return highspy, h
 
 
-def exact(m, k, time_limit=120.0, redundancy=1) -> Selection:
+def exact(m, k, time_limit=120.0, redundancy=1, memory_limit_bytes=None) -> Selection:
     """The max-coverage integer programme, solved by HiGHS (MIP gap 0, warm start from lazy
     greedy). On the time limit the best incumbent comes back with status ``"time_limit"`` and
     the solver's dual bound as ``upper_bound``."""
@@ -418,7 +430,7 @@ def exact(m, k, time_limit=120.0, redundancy=1) -> Selection:
             break
         if i not in start:
             start.append(i)
-    _, h = _model(m, k, r, True, max(0.0, time_limit - (time.perf_counter() - t0)))
+    _, h = _model(m, k, r, True, max(0.0, time_limit - (time.perf_counter() - t0)), memory_limit_bytes)
     counts = _counts(m, start)
     y = (counts >= r).astype(np.float64)
     x = np.zeros(n)
@@ -452,7 +464,7 @@ def exact(m, k, time_limit=120.0, redundancy=1) -> Selection:
                      seconds=time.perf_counter() - t0)
 
 
-def lp_bound(m, k, time_limit=60.0) -> float:
+def lp_bound(m, k, time_limit=60.0, memory_limit_bytes=None) -> float:
     """The LP relaxation of the max-coverage programme (r = 1): an upper bound on the best
     ``k``-camera coverage. If the LP does not finish in time, the trivial bound (the ``k``
     largest single-camera coverages) comes back instead."""
@@ -461,7 +473,7 @@ def lp_bound(m, k, time_limit=60.0) -> float:
     highspy, _ = _highs()
     if k == 0 or g == 0 or m.total <= 0:
         return 0.0 if k == 0 or m.total <= 0 else 0.0
-    _, h = _model(m, k, 1, False, time_limit)
+    _, h = _model(m, k, 1, False, time_limit, memory_limit_bytes)
     h.run()
     if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
         return min(1.0, float(h.getInfo().objective_function_value) + _BOUND_SLACK)
@@ -486,13 +498,14 @@ def submodular_bound(m, selection, k) -> float:
     return min(1.0, value + float(top.sum()) * (1 + 1e-12))
 
 
-def upper_bound(m, selection, k, use_lp=True) -> tuple:
+def upper_bound(m, selection, k, use_lp=True, memory_limit_bytes=None) -> tuple:
     """(value, "submodular" | "lp"): the tighter of the two bounds on the best ``k``-camera
-    coverage. Without highspy the LP is skipped."""
+    coverage. Without highspy, or when the LP would not fit ``memory_limit_bytes``, the LP is
+    skipped."""
     sub = submodular_bound(m, selection, k)
     if use_lp:
         try:
-            lp = lp_bound(m, k)
+            lp = lp_bound(m, k, memory_limit_bytes=memory_limit_bytes)
         except CellError:
             return sub, "submodular"
         if lp < sub:
@@ -502,7 +515,7 @@ def upper_bound(m, selection, k, use_lp=True) -> tuple:
 
 # ----------------------------------------------------------------------------- fewest cameras
 
-def min_cameras(m, target, k_max, time_limit=120.0) -> tuple:
+def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None) -> tuple:
     """Fewest cameras (r = 1) reaching ``target`` coverage, at most ``k_max``.
 
     Returns ``(count or None, Selection, proof)``. Greedy gives a count that suffices; the
@@ -523,7 +536,7 @@ def min_cameras(m, target, k_max, time_limit=120.0) -> tuple:
             return 0.0, "no camera sees nothing"
         sub = submodular_bound(m, (), k)
         try:
-            lp = lp_bound(m, k, time_limit=left())
+            lp = lp_bound(m, k, time_limit=left(), memory_limit_bytes=memory_limit_bytes)
         except CellError:
             return sub, "submodular bound"
         return (lp, "LP bound") if lp < sub else (sub, "submodular bound")
@@ -552,7 +565,7 @@ def min_cameras(m, target, k_max, time_limit=120.0) -> tuple:
                 proof += f"; {pk} cameras cannot: their optimum is <= {pv:.6f} ({ph})"
             return k, g, proof
         try:
-            e = exact(m, k, time_limit=left())
+            e = exact(m, k, time_limit=left(), memory_limit_bytes=memory_limit_bytes)
         except CellError:
             break
         if e.coverage >= target - _REACH:

@@ -163,12 +163,12 @@ def _bound_entry(value, kind, coverage, over, seconds) -> dict:
     return {"value": value, "kind": kind, "within_pct": within, "over": over, "seconds": seconds}
 
 
-def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True) -> dict:
+def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True, memory_limit_bytes=None) -> dict:
     """upper_bound (over the rows of ``m``), single-failure and redundant coverage of ``rows``."""
     mc = _maxcover()
     t0 = time.perf_counter()
     cov = m.coverage(rows)
-    value, kind = mc.upper_bound(m, list(rows), k, use_lp=use_lp)
+    value, kind = mc.upper_bound(m, list(rows), k, use_lp=use_lp, memory_limit_bytes=memory_limit_bytes)
     out = {"upper_bound": _bound_entry(value, kind, cov, over, time.perf_counter() - t0),
            "single_failure_coverage": float(mc.single_failure_coverage(m, list(rows))),
            "matrix": {"rows": int(m.size[0]), "groups": int(m.size[1])}}
@@ -316,8 +316,9 @@ class MatrixOptimizer(_Options):
 
     name = "matrix"
 
-    def _solve(self, m, k, target):
-        raise NotImplementedError
+    def _solve(self, m, k, target, lazy, highs_limit):
+        """The rows for ``k`` cameras; ``lazy`` is the lazy-greedy result, ``highs_limit`` the bytes HiGHS may use."""
+        raise NotImplementedError(f"{type(self).__name__} must define _solve")
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
         mc = _maxcover()
@@ -341,14 +342,17 @@ class MatrixOptimizer(_Options):
             prepared.memo[key] = (max_cameras, cands, m)
         t_matrix = time.perf_counter() - t0
         proof = None
+        # HiGHS gets half the memory limit: the prepared cell and the matrix hold the rest.
+        highs_limit = prepared.cell.planner.memory_limit_gb * 1e9 / 2
         if self.min_cameras:
-            count, sel, proof = mc.min_cameras(m, target, max_cameras, time_limit=self.time_limit)
+            count, sel, proof = mc.min_cameras(m, target, max_cameras, time_limit=self.time_limit,
+                                               memory_limit_bytes=highs_limit)
             k = len(sel.chosen)
         else:
             # The camera count greedy stops at (the target), then the optimizer for that count.
             lazy = mc.lazy_greedy(m, max_cameras, target=target, redundancy=self.redundancy)
             k = len(lazy.chosen) if lazy.coverage >= target - 1e-12 else max_cameras
-            sel = self._solve(m, k, target, lazy)
+            sel = self._solve(m, k, target, lazy, highs_limit)
         cameras = _cameras(m, sel.chosen, weights)
         cov = m.coverage(sel.chosen)
         if cov >= target - 1e-12:
@@ -369,7 +373,8 @@ class MatrixOptimizer(_Options):
             over = (f"every set of {len(sel.chosen)} of the {len(cands)} candidate poses of the pruned matrix "
                     f"({len(prepared.candidates)} positions x orientations, pruned by single-camera score, "
                     f"plus paper-greedy's picks)")
-            details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy))
+            details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy,
+                                          memory_limit_bytes=highs_limit))
         return cameras, stop, details
 
 
@@ -378,7 +383,7 @@ class LazyGreedy(MatrixOptimizer):
 
     name = "lazy-greedy"
 
-    def _solve(self, m, k, target, lazy):
+    def _solve(self, m, k, target, lazy, highs_limit):
         return lazy if len(lazy.chosen) <= k else _maxcover().lazy_greedy(m, k, target=target, redundancy=self.redundancy)
 
 
@@ -387,7 +392,7 @@ class LocalSearch(MatrixOptimizer):
 
     name = "local-search"
 
-    def _solve(self, m, k, target, lazy):
+    def _solve(self, m, k, target, lazy, highs_limit):
         start = _maxcover().lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
         return _maxcover().local_search(m, start.chosen, redundancy=self.redundancy)
 
@@ -397,7 +402,7 @@ class Anneal(MatrixOptimizer):
 
     name = "anneal"
 
-    def _solve(self, m, k, target, lazy):
+    def _solve(self, m, k, target, lazy, highs_limit):
         start = _maxcover().lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
         return _maxcover().anneal(m, start.chosen, seed=self.seed, redundancy=self.redundancy)
 
@@ -408,8 +413,9 @@ class Exact(MatrixOptimizer):
 
     name = "exact"
 
-    def _solve(self, m, k, target, lazy):
-        return _maxcover().exact(m, k, time_limit=self.time_limit, redundancy=self.redundancy)
+    def _solve(self, m, k, target, lazy, highs_limit):
+        return _maxcover().exact(m, k, time_limit=self.time_limit, redundancy=self.redundancy,
+                                 memory_limit_bytes=highs_limit)
 
 
 def optimizers() -> dict:

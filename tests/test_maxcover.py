@@ -258,3 +258,17 @@ def test_imports_without_highspy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_programmes_that_would_not_fit_the_memory_limit_are_refused_or_skipped():
+    m = random_matrix(5, n=10, g=30)
+    need = mc.model_bytes(m)
+    assert need == (int(m.seen.sum()) + 2 * 30 + 10) * mc.HIGHS_BYTES_PER_ENTRY
+    with pytest.raises(CellError, match="max-coverage programme of 10 candidates x 30 importance groups"):
+        mc.exact(m, 2, memory_limit_bytes=need - 1)
+    # The bound falls back to the submodular one instead of failing; with room, the LP may win.
+    value, kind = mc.upper_bound(m, [0], 2, memory_limit_bytes=need - 1)
+    assert kind == "submodular" and value == pytest.approx(mc.submodular_bound(m, [0], 2))
+    assert mc.exact(m, 2, memory_limit_bytes=need).coverage == pytest.approx(brute(m, 2), abs=TOL)
+    count, sel, proof = mc.min_cameras(m, 0.99, 6, memory_limit_bytes=need - 1)
+    assert sel.coverage >= 0.99 - 1e-9 or count is None
