@@ -312,13 +312,11 @@ class OrientationGreedy(_Options):
 
 
 class MatrixOptimizer(_Options):
-    """Base of the optimizers over the pruned candidate matrix."""
-
-    name = "matrix"
-
-    def _solve(self, m, k, target, lazy, highs_limit):
-        """The rows for ``k`` cameras; ``lazy`` is the lazy-greedy result, ``highs_limit`` the bytes HiGHS may use."""
-        raise NotImplementedError(f"{type(self).__name__} must define _solve")
+    """What the optimizers over the pruned candidate matrix share: the matrix (kept in
+    ``prepared.memo``), the camera count, the stop reason and the details. Each subclass is
+    one registered optimizer and defines ``_solve(m, k, target, lazy, highs_limit)``: the rows
+    for ``k`` cameras, given the lazy-greedy result ``lazy`` and the bytes HiGHS may use.
+    """
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
         mc = _maxcover()
