@@ -1,5 +1,6 @@
 """Shared builders for small, hand-checkable work cells."""
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -40,3 +41,13 @@ def data_dir():
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: a test of 30 s or more (runs by default; -m 'not slow' skips it)")
+
+
+def arm2_variant(tmp_path, old, new, name="cell.toml"):
+    """A copy of tests/data/arm2_cell.toml (with its URDF) in ``tmp_path`` with ``old`` replaced by ``new``."""
+    text = (DATA / "arm2_cell.toml").read_text()
+    assert old in text, old
+    shutil.copy(DATA / "arm2.urdf", tmp_path / "arm2.urdf")
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path

@@ -1,13 +1,14 @@
 """The camplace command line: outputs, schemas, determinism and every bad input."""
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import arm2_variant
 
 from camplace.cli import main
 
@@ -84,15 +85,6 @@ def test_info_reports_sizes(capsys):
     assert "16 x 16 x 10" in out and "12 steps" in out and "candidates      22" in out and "memory (est.)" in out
 
 
-def _cell_variant(tmp_path, old, new, name="cell.toml"):
-    text = CELL.read_text()
-    assert old in text, old
-    shutil.copy(DATA / "arm2.urdf", tmp_path / "arm2.urdf")
-    path = tmp_path / name
-    path.write_text(text.replace(old, new))
-    return path
-
-
 BAD = {
     "missing_file": (None, None, "no such cell file"),
     "malformed_toml": ("[grid]", "[grid", "malformed TOML"),
@@ -112,7 +104,7 @@ BAD = {
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_input_gives_one_clear_line_and_exit_2(case, tmp_path, capsys):
     old, new, message = BAD[case]
-    cell = tmp_path / "missing.toml" if old is None else _cell_variant(tmp_path, old, new)
+    cell = tmp_path / "missing.toml" if old is None else arm2_variant(tmp_path, old, new)
     out_dir = tmp_path / "out"
     code, out, err = run(["plan", cell, "--out", out_dir, "--no-cache", "--quiet"], capsys)
     assert code == 2
@@ -125,7 +117,7 @@ def test_bad_input_gives_one_clear_line_and_exit_2(case, tmp_path, capsys):
 
 
 def test_malformed_urdf_and_missing_mesh(tmp_path, capsys):
-    cell = _cell_variant(tmp_path, 'urdf = "arm2.urdf"', 'urdf = "broken.urdf"')
+    cell = arm2_variant(tmp_path, 'urdf = "arm2.urdf"', 'urdf = "broken.urdf"')
     (tmp_path / "broken.urdf").write_text("<robot name='x'><link name='a'>")
     code, _, err = run(["plan", cell, "--out", tmp_path / "o", "--no-cache", "--quiet"], capsys)
     assert code == 2 and "not a valid URDF" in err

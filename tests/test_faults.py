@@ -23,6 +23,8 @@ import pytest
 
 import camplace.cache as cache_mod
 import camplace.export as export
+from conftest import arm2_variant
+
 from camplace.cli import main
 from camplace.errors import CellError
 
@@ -68,15 +70,6 @@ def strict_json(text):
     def refuse(token):
         raise ValueError(f"non-standard JSON constant {token}")
     return json.loads(text, parse_constant=refuse)
-
-
-def cell_variant(tmp_path, old, new, name="cell.toml"):
-    text = CELL.read_text()
-    assert old in text, old
-    shutil.copy(DATA / "arm2.urdf", tmp_path / "arm2.urdf")
-    path = tmp_path / name
-    path.write_text(text.replace(old, new))
-    return path
 
 
 # ---------------------------------------------------------------------------------------------
@@ -487,7 +480,7 @@ def cold(tmp_path_factory):
     base = tmp_path_factory.mktemp("cold")
     assert main(["plan", str(CELL), "--out", str(base / "cold"), "--cache-dir", str(base / "cache"), "--quiet"]) == 0
     (entry,) = (base / "cache").glob("*.npz")
-    other_cell = cell_variant(base, "spacing = 0.2\n\n[[mount_volumes]]", "spacing = 0.4\n\n[[mount_volumes]]")
+    other_cell = arm2_variant(base, "spacing = 0.2\n\n[[mount_volumes]]", "spacing = 0.4\n\n[[mount_volumes]]")
     assert main(["plan", str(other_cell), "--out", str(base / "other"), "--cache-dir", str(base / "cache2"), "--quiet"]) == 0
     (other,) = (base / "cache2").glob("*.npz")
     assert other.name != entry.name
