@@ -15,8 +15,9 @@ CHROOT="${CAMPLACE_CHROOT:-/var/cache/camplace/trixie}"
 MIRROR="${DEBIAN_MIRROR:-http://deb.debian.org/debian}"
 SUITE="${DEBIAN_SUITE:-trixie}"
 # python3-numpy is only a Recommends of Debian's blender package, but Blender's Python (and
-# trimesh) need it; x11-apps brings xwd, imagemagick converts its dumps to PNG.
-PACKAGES=(blender python3-numpy xvfb xauth libgl1-mesa-dri x11-apps imagemagick)
+# trimesh) need it; x11-apps brings xwd, imagemagick converts its dumps to PNG; xdotool types and
+# clicks in the GUI as a person would (tests/blender/designer_sequence.sh).
+PACKAGES=(blender python3-numpy xvfb xauth libgl1-mesa-dri x11-apps imagemagick xdotool)
 MARKER="$CHROOT/.camplace-provisioned"
 WANT="suite=$SUITE packages=${PACKAGES[*]}"
 
