@@ -21,7 +21,8 @@ from ..core.camera import PRESETS
 from ..core.cellfile import load_cell
 from ..core.errors import CellError
 from ..core.occupancy import rigid_fit
-from .colours import importance_colours, importance_shade
+from . import voxels
+from .colours import importance_colours
 from .extract import role as role_of
 from .props import set_role
 
@@ -276,8 +277,8 @@ def write_results(scene, plan, names, kind):
 # --------------------------------------------------------------------------------------------
 # importance visualisation
 
-IMPORTANCE = "CamPlace Importance"
-IMPORTANCE_ROLE = "IMPORTANCE"
+IMPORTANCE = voxels.IMPORTANCE
+IMPORTANCE_ROLE = voxels.IMPORTANCE_ROLE
 
 
 def clear_importance():
@@ -321,38 +322,13 @@ def _importance_material():
 
 
 def write_importance(scene, cell, imp, frames):
-    """One object per step ("CamPlace Importance 003"), visible only during its step's frames.
+    """The importance map as ONE object driven by the frame (:mod:`.voxels`), replacing CamPlace's
+    earlier importance objects (also the one-object-per-step ones of older versions).
 
-    Each holds a cube per voxel with importance > 0 at that step, coloured by √(importance / max over
-    the cycle) (white → green → red, the paper's Fig. 1 scale; the square root keeps the many
-    low-importance voxels from all looking white, as in the demo's figure) through the colour
-    attribute "importance" (Solid view: Attribute colour; the material "CamPlace Importance" shows it
-    when rendering).
+    Returns the object; it shows the voxels of the current frame's step, coloured and made
+    see-through by importance (yellow → crimson on the √(importance / peak) scale).
     """
     clear_importance()
-    coll = _collection(scene, IMPORTANCE)
-    k = imp.importance
-    peak = float(k.max()) or 1.0
-    mat = _importance_material()
-    objs = []
-    steps = k.shape[0]
-    frames = [float(f) for f in frames] + [float(scene.frame_end + 1)]
-    for t in range(steps):
-        flat = np.flatnonzero(k[t].reshape(-1) > 0)
-        mesh = _voxel_cubes(f"{IMPORTANCE} {t:03d}", cell.grid.centers_of(flat), cell.grid.voxel_size * 0.9,
-                            importance_shade(k[t].reshape(-1)[flat], peak))
-        mesh.materials.append(mat)
-        obj = bpy.data.objects.new(f"{IMPORTANCE} {t:03d}", mesh)
-        set_role(obj, IMPORTANCE_ROLE)
-        obj["camplace_step"] = t
-        obj.hide_select = True
-        coll.objects.link(obj)
-        for frame, hidden in ((float(scene.frame_start), t != 0), (frames[t], False), (frames[t + 1], True)):
-            if t == steps - 1 and frame == frames[t + 1]:
-                continue
-            obj.hide_viewport = obj.hide_render = hidden
-            obj.keyframe_insert("hide_viewport", frame=frame)
-            obj.keyframe_insert("hide_render", frame=frame)
-        objs.append(obj)
+    obj = voxels.build(scene, _collection(scene, IMPORTANCE), cell, imp, frames)
     scene.frame_set(scene.frame_current)
-    return objs
+    return obj
