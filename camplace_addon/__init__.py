@@ -9,9 +9,9 @@ referenced by others (property groups) come first.
 
 import bpy
 
-from . import cli, ops, panels, props, render, robot
+from . import cli, ops, panels, props, render, robot, voxels
 
-_MODULES = (props, ops, render, robot, panels, cli)
+_MODULES = (props, ops, render, robot, panels, voxels, cli)
 
 CLASSES = tuple(cls for module in _MODULES for cls in module.CLASSES)
 

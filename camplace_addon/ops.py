@@ -247,9 +247,9 @@ class CAMPLACE_OT_compute_importance(_Threaded, bpy.types.Operator):
 
     def write(self, context, result):
         cell, imp, frames = result
-        objs = scene_build.write_importance(context.scene, cell, imp, frames)
+        scene_build.write_importance(context.scene, cell, imp, frames)   # one object for the cycle
         voxels = int((imp.importance > 0).sum())
-        self.report({"INFO"}, f"CamPlace: importance over {len(objs)} steps ({voxels} voxel-steps > 0)")
+        self.report({"INFO"}, f"CamPlace: importance over {imp.importance.shape[0]} steps ({voxels} voxel-steps > 0)")
 
 
 def _importance_job(cell, frames, progress):
