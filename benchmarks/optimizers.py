@@ -1,6 +1,6 @@
 """Benchmark of the optimizers on the UR3 and Panda sample cells (docs/optimizers.md).
 
-    .venv/bin/python benchmarks/optimizers.py [--cells ur3,panda] [--counts 1,2,3,4] [--exact-limit 60]
+    .venv/bin/python benchmarks/optimizers.py [--cells ur3,panda] [--counts 1,2,3,4] [--exact-limit 120] [--cold]
 
 For each cell (prepared once, through the disk cache) and camera count: coverage, selection
 time, the upper bound and the single-failure coverage of paper-greedy, orientation-greedy,
@@ -38,11 +38,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", default="ur3,panda")
     ap.add_argument("--counts", default="1,2,3,4")
-    ap.add_argument("--exact-limit", type=float, default=60.0)
+    ap.add_argument("--exact-limit", type=float, default=120.0)
+    ap.add_argument("--cold", action="store_true",
+                    help="also time one uncached prepare (the sight lines), to compare whole plans")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers.json")
     args = ap.parse_args()
     from camplace.cache import DiskCache
     from camplace.cellfile import load_cell
+    from camplace.errors import CellError
     from camplace.optimizers import Exact, LocalSearch, OrientationGreedy, PaperGreedy
     from camplace.pipeline import default_cache_dir, importance_for, prepare_cell
     from camplace.planner import plan
@@ -51,15 +54,26 @@ def main():
     results = json.loads(args.out.read_text()) if args.out.exists() else {}
     for name in args.cells.split(","):
         cell = load_cell(CELLS[name], {"threads": 2})
+        cold = None
+        if args.cold:
+            t0 = time.perf_counter()
+            prepare_cell(cell, None)
+            cold = time.perf_counter() - t0
+            print(name, "cold prepare", cold, flush=True)
         t0 = time.perf_counter()
         prepared = prepare_cell(cell, DiskCache(default_cache_dir()))
         imp = importance_for(prepared)
-        res = {"prepare_s": time.perf_counter() - t0, "cache": prepared.timings.get("cache"),
+        res = {"prepare_s": time.perf_counter() - t0, "cache": prepared.timings.get("cache"), "cold_prepare_s": cold,
                "candidates": int(len(prepared.candidates)), "support_pairs": prepared.support.pairs, "rows": []}
         print(name, "prepared", res["prepare_s"], flush=True)
 
         def run(opt, k):
-            p = plan(prepared, imp, max_cameras=k, target_coverage=1.0, optimizer=opt)
+            try:
+                p = plan(prepared, imp, max_cameras=k, target_coverage=1.0, optimizer=opt)
+            except CellError as exc:           # e.g. exact's memory refusal: recorded, not fatal
+                res["rows"].append({"k": k, "optimizer": opt.name, "refused": str(exc)})
+                print(name, opt.name, k, "refused:", exc, flush=True)
+                return None
             r = row(p, k, {"optimizer": opt.name})
             res["rows"].append(r)
             print(name, opt.name, k, f"{100 * p.coverage:.3f}", f"{p.timings['selection']:.1f}s", r["stop"],
@@ -69,7 +83,7 @@ def main():
         for k in counts:
             run(PaperGreedy(), k)
         og = run(OrientationGreedy(), max(counts))
-        for i, c in enumerate(og.cameras[:-1]):
+        for i, c in enumerate(og.cameras[:-1] if og else []):
             res["rows"].append({"k": i + 1, "optimizer": "orientation-greedy", "coverage": c.coverage, "prefix": True})
         for k in counts:
             run(LocalSearch(), k)

@@ -155,6 +155,22 @@ def look_at(position, target) -> CameraPose:
     return CameraPose(tuple(p.tolist()), tuple(f.tolist()), tuple(up.tolist()))
 
 
+def look_at_all(positions, target, min_distance: float = 1e-9) -> list:
+    """:func:`look_at` of every position (n, 3) at one ``target``, vectorised (the same values
+    as one call per position); None for a position within ``min_distance`` (m) of the target."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    f = np.asarray(target, float)[None, :] - p
+    norm = np.linalg.norm(f, axis=1)
+    valid = norm > min_distance
+    f = f / np.where(valid, norm, 1.0)[:, None]
+    ref = np.where((np.abs(f[:, 2]) < 0.999999)[:, None], np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]))
+    right = np.cross(f, ref)
+    right = right / np.maximum(np.linalg.norm(right, axis=1), 1e-300)[:, None]
+    up = np.cross(right, f)
+    return [CameraPose(tuple(a), tuple(b), tuple(c)) if ok else None
+            for a, b, c, ok in zip(p.tolist(), f.tolist(), up.tolist(), valid.tolist())]
+
+
 def pose_from_quaternion(position, quaternion_wxyz) -> CameraPose:
     """Pose of a Blender camera object with world location and rotation quaternion."""
     rot = quaternion_to_matrix(quaternion_wxyz)

@@ -59,6 +59,19 @@ def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
     return out
 
 
+def _unique_rows(packed: np.ndarray) -> tuple:
+    """(distinct rows, inverse) of a uint8 matrix. Rows of up to 8 bytes (plans of up to 64
+    cameras) are compared as one integer each, far faster than ``np.unique(axis=0)``; the row
+    order differs, which :func:`camplace.selection.merge_columns` renumbers away."""
+    if packed.shape[1] <= 8:
+        wide = np.zeros((len(packed), 8), np.uint8)
+        wide[:, :packed.shape[1]] = packed
+        _, first, inverse = np.unique(wide.view(np.uint64).ravel(), return_index=True, return_inverse=True)
+        return packed[first], inverse.reshape(-1)
+    sig, inverse = np.unique(packed, axis=0, return_inverse=True)
+    return sig, inverse.reshape(-1)
+
+
 def coverage_matrix(prepared, weights, candidates: CandidatePoses, progress=None, batch: int = 256,
                     total: float | None = None) -> CoverageMatrix:
     """The :class:`CoverageMatrix` of ``candidates`` over the pairs with weight > 0.
@@ -83,8 +96,7 @@ def coverage_matrix(prepared, weights, candidates: CandidatePoses, progress=None
         packed[:, start // 8:(stop + 7) // 8] = np.packbits(part.T, axis=1)
     report(progress, "coverage matrix", n, n)
     # Pairs with the same signature are one column; merge them before unpacking the matrix.
-    sig, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    sig, inverse = _unique_rows(packed)
     w_sig = np.bincount(inverse, weights=weights[live_idx], minlength=len(sig))
     seen_sig = np.unpackbits(sig, axis=1, count=n).T.astype(bool)                # (N, U)
     seen, group_weights, group_of_sig = merge_columns(seen_sig, w_sig)
@@ -195,7 +207,9 @@ def residual_bound(prepared, weights, cameras, pose_sets, over, redundancy=1) ->
     m_own = coverage_matrix(prepared, weights, own)
     cov = m_own.coverage(range(k))
     residual = np.where(m_own.seen_pairs(range(k)), 0.0, weights)
-    gains = np.concatenate([prepared.score(sets, residual).ravel() for sets in pose_sets]) / total
+    # One scoring call over every set: the residual has few pairs left, and many sets share
+    # one pass over the steps per position (sight_lines.score_orientations_shared).
+    gains = prepared.score([s for sets in pose_sets for s in sets], residual).ravel() / total
     top = float(np.sort(gains)[::-1][:k].sum())
     out = {"upper_bound": _bound_entry(cov + top, "submodular (f(S) + k largest residual gains)", cov, over,
                                        time.perf_counter() - t0),
@@ -234,20 +248,15 @@ class PaperGreedy(_Options, GreedyOptimizer):
     name = "paper-greedy"
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
-        cameras, stop, _ = GreedyOptimizer.select(self, prepared, weights, max_cameras, target, progress)
+        cameras, stop, rounds = self.search(prepared, weights, max_cameras, target, progress)
         details = {"optimizer_options": self.options()}
         if self.bound and cameras and prepared.table is not None:
-            cell, support = prepared.cell, prepared.support
-            rounds = []
-            remaining = np.asarray(weights, np.float64).copy()
-            for cam in cameras:
-                centre = importance_centre(cell.grid, support, remaining)
-                rounds.append([[look_at(p, centre) if np.linalg.norm(p - centre) > 1e-9 else None
-                                for p in prepared.candidates]])
-                remaining[prepared.seen([cam.pose], rows=[cam.candidate])[0]] = 0.0
-            over = (f"every set of {len(cameras)} of the {len(cameras) * len(prepared.candidates)} poses paper-greedy "
-                    f"considered ({len(prepared.candidates)} positions, each aimed at each round's centre of gravity)")
-            details.update(residual_bound(prepared, weights, cameras, rounds, over, self.redundancy))
+            # The rounds after the last camera (a search that found no gain) add poses too.
+            n_poses = sum(p is not None for poses in rounds for p in poses)
+            over = (f"every set of {len(cameras)} of the {n_poses} poses paper-greedy considered "
+                    f"({len(prepared.candidates)} positions, each aimed at each of its {len(rounds)} rounds' "
+                    f"centres of gravity)")
+            details.update(residual_bound(prepared, weights, cameras, [rounds], over, self.redundancy))
         return cameras, stop, details
 
 
@@ -277,7 +286,7 @@ class OrientationGreedy(_Options):
                 break
             sets, labels = orientation_sets(prepared.candidates, centre, cell.camera, self.spec,
                                             cluster_centres(cell.grid, support, remaining))
-            scores = prepared.score(sets, remaining)
+            scores = prepared.score(sets, remaining, progress)
             valid = np.array([[p is not None for p in s] for s in sets])
             scores = np.where(valid, scores, -np.inf)
             best = int(np.argmax(scores))           # row-major: lowest set first, then lowest position

@@ -19,7 +19,7 @@ import numpy as np
 from typing import Protocol
 
 from .budget import cell_counts, check_stage
-from .camera import look_at
+from .camera import look_at_all
 from .coverage import coverage_per_step, importance_centre, relative_coverage
 from .errors import CellError
 from .importance import ImportanceMap, builtin_registry, compute_importance, support_radius
@@ -202,18 +202,24 @@ class GreedyOptimizer:
     name = "paper-greedy"
 
     def select(self, prepared: Prepared, weights: np.ndarray, max_cameras: int, target: float, progress=None):
+        cameras, stop, _ = self.search(prepared, weights, max_cameras, target, progress)
+        return cameras, stop, {}
+
+    def search(self, prepared: Prepared, weights: np.ndarray, max_cameras: int, target: float, progress=None):
+        """:meth:`select`'s cameras and stop reason, and the pose list of every round (each
+        candidate aimed at that round's centre of gravity; None where it sits on the centre)."""
         cell, support = prepared.cell, prepared.support
         total = float(weights.sum())
         remaining = weights.copy()
-        cameras, stop = [], "max_cameras"
+        cameras, stop, rounds = [], "max_cameras", []
         for k in range(max_cameras):
             report(progress, "greedy selection", k, max_cameras)
             centre = importance_centre(cell.grid, support, remaining)
             if centre is None:
                 stop = "target"
                 break
-            valid = np.linalg.norm(prepared.candidates - centre, axis=1) > 1e-9
-            poses = [look_at(p, centre) if ok else None for p, ok in zip(prepared.candidates, valid)]
+            poses = look_at_all(prepared.candidates, centre)
+            rounds.append(poses)
             scores = prepared.score([poses], remaining, progress)[0]
             best = int(np.argmax(scores))
             if scores[best] <= 0:
@@ -228,7 +234,7 @@ class GreedyOptimizer:
                 stop = "target"
                 break
         report(progress, "greedy selection", max_cameras, max_cameras)
-        return cameras, stop, {}
+        return cameras, stop, rounds
 
 
 def builtin_optimizers() -> dict:

@@ -10,6 +10,7 @@ matrix product per pose.
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -186,4 +187,137 @@ def score_orientations(cell: Workcell, support: Support, table: OcclusionTable, 
         columns = support.pair_union[sl][live]
         for k, f in enumerate(frus):
             scores[k] += (bits & f[:, columns]).astype(np.float32) @ w_live
+    return scores
+
+
+def _live_steps(support: Support, weights) -> list:
+    """Per step with weight left: (t, bytes holding live pairs, bit index of each live pair in
+    those bytes, the pairs' union voxels, their float32 weights)."""
+    out = []
+    for t in range(support.steps):
+        sl = support.step_slice(t)
+        w = weights[sl]
+        live = np.nonzero(w > 0)[0]
+        if len(live) == 0:
+            continue
+        live_bytes = np.unique(live >> 3)
+        pick = np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)
+        out.append((t, live_bytes, pick, support.pair_union[sl][live], w[live].astype(np.float32)))
+    return out
+
+
+def weighted_sight_lines(support: Support, table: OcclusionTable, weights, rows, steps=None) -> np.ndarray:
+    """(len(rows), U) float32: per table position and support voxel, Σ_t of the weight of the
+    voxel's pair at step t where that position has a clear sight line to it.
+
+    A camera at a fixed pose sees a pair when its sight line is clear at that step and the
+    voxel lies in the frustum, which does not depend on the step; so the weighted coverage of
+    any orientation at that position is the frustum-masked sum of this row, the same for every
+    orientation — the per-step work is done once per position, not once per orientation.
+    ``steps`` is :func:`_live_steps` of ``weights`` when the caller has it already.
+    """
+    rows = np.asarray(rows)
+    out = np.zeros((len(rows), len(support.union)), np.float32)
+    for t, live_bytes, pick, cols, w_live in (steps if steps is not None else _live_steps(support, weights)):
+        bits = np.unpackbits(table.bits[t][rows[:, None], live_bytes], axis=1)[:, pick]
+        # Pairs of one step are distinct voxels, so the fancy-indexed add has no repeats.
+        out[:, cols] += bits * w_live
+    return out
+
+
+def _pose_arrays(pose_sets, n_pos: int):
+    """(K, C, 3) position/forward/up arrays of the pose sets and a (K, C) validity mask."""
+    k = len(pose_sets)
+    pos = np.zeros((k, n_pos, 3))
+    fwd = np.zeros((k, n_pos, 3))
+    up = np.zeros((k, n_pos, 3))
+    valid = np.zeros((k, n_pos), bool)
+    for i, poses in enumerate(pose_sets):
+        for c, p in enumerate(poses):
+            if p is not None:
+                pos[i, c] = p.position
+                fwd[i, c] = p.forward
+                up[i, c] = p.up
+                valid[i, c] = True
+    return pos, fwd, up, valid
+
+
+def frustum_planes(model: CameraModel, forwards: np.ndarray, ups: np.ndarray, half_size: float = 0.0) -> np.ndarray:
+    """(..., 6, 4) homogeneous planes (n, o) of each pose's frustum, relative to the camera
+    position: a point at offset d from the camera is inside when n·d + o ≤ 0 for all six
+    (right, left, top, bottom, near, far) — the same tests as :func:`camplace.camera.frustum_test`,
+    including its per-plane cube margins for ``half_size`` > 0 (m)."""
+    fwd = np.asarray(forwards, float)
+    up = np.asarray(ups, float)
+    right = np.cross(fwd, up)
+    ah, av = math.atan(model.tan_half_h), math.atan(model.tan_half_v)
+    normals = [math.cos(ah) * right - math.sin(ah) * fwd, -math.cos(ah) * right - math.sin(ah) * fwd,
+               math.cos(av) * up - math.sin(av) * fwd, -math.cos(av) * up - math.sin(av) * fwd, -fwd, fwd]
+    out = np.zeros(fwd.shape[:-1] + (6, 4))
+    for p, n in enumerate(normals):
+        out[..., p, :3] = n
+        out[..., p, 3] = -half_size * np.abs(n).sum(axis=-1)
+    out[..., 4, 3] += model.near
+    out[..., 5, 3] -= model.far
+    return out
+
+
+def score_orientations_shared(cell: Workcell, support: Support, table: OcclusionTable, pose_sets, weights,
+                              half_size: float = 0.0, threads: int = 0, block: int = 128,
+                              progress=None) -> np.ndarray:
+    """As :func:`score_orientations`, for many orientation sets: (K, C) weighted coverage.
+
+    Each position's weighted sight-line row (:func:`weighted_sight_lines`) is built once and
+    every orientation's score is its frustum-masked sum, so K orientations cost one pass over
+    the steps plus K frustum tests over the voxels that still carry weight from that
+    position. Poses must sit at their table position (``pose_sets[k][c].position`` =
+    ``table.positions[c]``), as every orientation set does. Scores are summed in float32 per
+    position and may differ from :func:`score_orientations` in the last digits.
+    """
+    model = cell.camera
+    n_pos = len(table.positions)
+    pos, fwd, up, valid = _pose_arrays(pose_sets, n_pos)
+    off = np.abs(pos - table.positions[None]).max(axis=2)
+    if np.any(off[valid] > 1e-9):
+        raise ValueError("score_orientations_shared: every pose must sit at its table position")
+    n_sets = len(pose_sets)
+    # Per position and plane, the (K, 4) rows of all its orientations: (C, 6, K, 4).
+    planes = np.ascontiguousarray(frustum_planes(model, fwd, up, half_size).transpose(1, 2, 0, 3))
+    planes32 = planes.astype(np.float32)
+    centers_u = cell.grid.centers_of(support.union)
+    scores = np.zeros((n_sets, n_pos))
+    blocks = [np.arange(b, min(b + block, n_pos)) for b in range(0, n_pos, block)]
+    weights = np.asarray(weights)
+    steps = _live_steps(support, weights)
+
+    def score_block(rows):
+        w_rows = weighted_sight_lines(support, table, weights, rows, steps)
+        out = np.zeros((n_sets, len(rows)))
+        for j, c in enumerate(rows):
+            keep = np.nonzero(w_rows[j] > 0)[0]
+            if len(keep) == 0:
+                continue
+            d = np.ones((4, len(keep)))
+            d[:3] = (centers_u[keep] - table.positions[c]).T
+            d32 = d.astype(np.float32)
+            # A voxel is in an orientation's frustum when it lies on the inner side of all six
+            # planes: the largest plane value is ≤ 0. float32 halves the memory traffic; values
+            # within its rounding error of a plane are decided again in float64, so the result
+            # is the float64 test's.
+            worst = planes32[c, 0] @ d32
+            for p in range(1, 6):
+                np.maximum(worst, planes32[c, p] @ d32, out=worst)
+            tol = np.float32(1e-5 * (1.0 + float(np.abs(d[:3]).max())))
+            k_near, v_near = np.nonzero(np.abs(worst) <= tol)
+            if len(k_near):
+                exact = np.einsum("pmi,im->pm", planes[c][:, k_near], d[:, v_near]).max(axis=0)
+                worst[k_near, v_near] = np.where(exact <= 0.0, -1.0, 1.0)
+            out[:, j] = (worst <= 0.0) @ w_rows[j, keep]
+        return rows, out
+
+    with ThreadPoolExecutor(_thread_count(threads)) as pool:
+        for i, (rows, part) in enumerate(pool.map(score_block, blocks)):
+            scores[:, rows] = part
+            report(progress, "orientation scores", i + 1, len(blocks))
+    scores[~valid] = 0.0
     return scores

@@ -25,7 +25,7 @@ from .obstacles import MeshObstacles, VoxelObstacles
 from .occupancy import Occupancy
 from .paper_visibility import seen_paper
 from .progress import report
-from .sight_lines import OcclusionTable, occlusion_table, score_orientations, seen_sight_lines
+from .sight_lines import OcclusionTable, occlusion_table, score_orientations, score_orientations_shared, seen_sight_lines
 from .support import Support
 from .workcell import VISIBILITY_METHODS, Workcell
 
@@ -83,6 +83,11 @@ class SightLineVisibility:
     def score(self, cell, occupancy, support, table, state, pose_sets, weights, progress=None) -> np.ndarray:
         if table is None:
             raise ValueError("scoring candidates needs their sight-line table: prepare with trace_candidates=True")
+        if len(pose_sets) > 1:
+            # Many orientations per position share one pass over the steps; a single set keeps
+            # the per-step path, whose sums paper-greedy's plans (and their tie-breaks) rest on.
+            return score_orientations_shared(cell, support, table, pose_sets, weights, self.half_size(cell),
+                                             cell.planner.threads, progress=progress)
         return score_orientations(cell, support, table, pose_sets, weights, self.half_size(cell))
 
     def seen(self, cell, occupancy, support, table, state, poses, rows=None, progress=None) -> np.ndarray:
