@@ -73,7 +73,8 @@ PLATFORMS = {
 # Exact pins, inside the ranges of pyproject.toml (trimesh>=4.4,<5; lxml>=5,<7; ...) and equal
 # to what the core's development venv resolves.  trimesh/embreex/yourdfpy/lxml/six are what core/
 # imports (directly or through yourdfpy); pycollada (+ python-dateutil, + tzdata) lets trimesh load the COLLADA (.dae) visual
-# meshes that URDF files reference (e.g. the UR robots of example-robot-data).
+# meshes that URDF files reference (e.g. the UR robots of example-robot-data); highspy is
+# what the exact optimizer needs.
 PINS = {
     "trimesh": "4.12.2",
     "embreex": "4.4.0.post1",
@@ -83,6 +84,7 @@ PINS = {
     "pycollada": "0.9.3",
     "python-dateutil": "4.0.0",
     "tzdata": "2026.6",
+    "highspy": "1.16.0",
 }
 # (distribution, Blender platform) -> version, where a platform needs another pin than PINS.
 # pyproject.toml pins embreex 4.4.0 on macOS; 4.4.0.post1 has macOS wheels too (same macOS 13 tag).
