@@ -128,7 +128,18 @@ def _print_cameras(result, out=None):
     print(f"coverage c_rel = {100 * result.coverage:.2f}%  ({result.visibility} visibility, stop: {result.stop_reason})", file=out)
 
 
+def _mobile(args) -> bool:
+    """Whether args.cell is a mobile-manipulator cell ([mobile]; handled by camplace.mobile_cli)."""
+    from .mobile_cell import is_mobile_cell
+
+    return is_mobile_cell(args.cell)
+
+
 def cmd_plan(args, bar) -> int:
+    if _mobile(args):
+        from . import mobile_cli
+
+        return mobile_cli.plan(args, bar, write_outputs)
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
     name = args.optimizer or ("exact" if args.min_cameras else "paper-greedy")
     if args.redundancy < 1:
@@ -162,6 +173,10 @@ def cmd_plan(args, bar) -> int:
 
 
 def cmd_evaluate(args, bar) -> int:
+    if _mobile(args):
+        from . import mobile_cli
+
+        return mobile_cli.evaluate(args, bar, write_outputs)
     cell = _cell(args)
     poses, names = read_camera_file(args.cameras)
     run = evaluate_cell(cell, poses, names, cache=_cache(args), progress=bar)
@@ -175,6 +190,10 @@ def cmd_evaluate(args, bar) -> int:
 
 
 def cmd_info(args, bar) -> int:
+    if _mobile(args):
+        from . import mobile_cli
+
+        return mobile_cli.info(args, bar)
     cell = _cell(args)
     info = cell_info(cell, cache=_cache(args), progress=bar)
     if bar:
