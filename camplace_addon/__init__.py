@@ -11,9 +11,10 @@ import bpy
 
 from . import cli, ops, panels, props, render, robot, voxels
 
-_MODULES = (props, ops, render, robot, panels, voxels, cli)
+_MODULES = (props, ops, robot, panels, render, voxels, cli)
 
-CLASSES = tuple(cls for module in _MODULES for cls in module.CLASSES)
+# the file handlers name import operators of ops and robot: registered after every operator
+CLASSES = tuple(cls for module in _MODULES for cls in module.CLASSES) + ops.FILE_HANDLERS
 
 
 def register() -> None:

@@ -23,10 +23,14 @@ import numpy as np
 from ..core import pipeline
 from ..core.cache import MemoryCache
 from ..core.errors import Cancelled
-from ..core.planner import importance_for
 from .colours import importance_shade
 
 CACHE = MemoryCache(size=2)
+
+#: The runs in flight in this Blender session, {operator label: Job}: the panel draws their
+#: progress and the operators' poll refuses a second run meanwhile.  Filled and emptied by the
+#: modal operators on the main thread only.
+ACTIVE_JOBS = {}
 
 
 def clear_cache() -> None:
@@ -46,7 +50,7 @@ def evaluate(cell, poses, names, progress=None):
 
 def importance(cell, progress=None):
     """The importance map (:class:`core.importance.ImportanceMap`) of ``cell``; no sight lines are traced."""
-    return importance_for(pipeline.prepare_cell(cell, CACHE, progress, trace_candidates=False))
+    return pipeline.importance_cell(cell, CACHE, progress)[1]
 
 
 def importance_voxels(cell, step: int, progress=None):

@@ -241,6 +241,11 @@ def extract_workcell(context, scene=None):
     mounts = []
     for obj in _objects(scene, "MOUNT_VOLUME"):
         mlo, mhi = world_bounds(obj)
+        flat = [axis for axis, a, b in zip("XYZ", mlo, mhi) if b - a < 1e-6]
+        if flat:
+            raise CellError(f"mount volume {obj.name!r} is flat: it has no extent along {', '.join(flat)} (scale "
+                            f"{' '.join(flat)} is 0 or its mesh is flat); give it a size along {', '.join(flat)}, "
+                            "e.g. by scaling it, or delete it")
         mounts.append(wc.MountVolume(cell_name(obj), mlo, mhi, _r(obj.camplace.spacing or s.candidate_spacing)))
     planes = []
     for obj in _objects(scene, "ACCESS_PLANE"):

@@ -17,9 +17,10 @@ from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 from mathutils import Vector
 
+from ..core import pipeline
 from ..core.camera import pose_from_quaternion
 from ..core.errors import Cancelled, CellError
-from . import compute, extract, scene_build
+from . import compute, extract, results, scene_build
 from .props import set_role
 
 
@@ -131,6 +132,14 @@ class _Threaded:
     _timer = None
     _modal_after_browser = False
 
+    @classmethod
+    def poll(cls, context):
+        # one CamPlace run at a time: a second one would write into a scene the first is changing
+        if compute.ACTIVE_JOBS:
+            cls.poll_message_set(f"CamPlace is busy ({', '.join(compute.ACTIVE_JOBS)}); wait or press Esc")
+            return False
+        return True
+
     def _bound_job(self, context):
         try:
             return compute.Job(self.bind(context))
@@ -150,6 +159,8 @@ class _Threaded:
         except Exception as exc:
             self.report({"ERROR"}, _message(exc))
             return {"CANCELLED"}
+        # modal or not, FINISHED makes Blender push this operator's one undo step now, after the
+        # write (bl_options UNDO); a cancelled or failed run returns CANCELLED and pushes none
         return {"FINISHED"}
 
     def _can_run_modal(self, context):
@@ -173,6 +184,7 @@ class _Threaded:
 
     def _start_modal(self, context, job):
         self._job = job.start()
+        compute.ACTIVE_JOBS[self.bl_label] = job
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, 100)
@@ -181,6 +193,9 @@ class _Threaded:
 
     def _stop_ui(self, context):
         wm = context.window_manager
+        if compute.ACTIVE_JOBS.get(self.bl_label) is self._job:
+            del compute.ACTIVE_JOBS[self.bl_label]
+        _redraw_sidebars(context)
         if self._timer is not None:
             wm.event_timer_remove(self._timer)
             self._timer = None
@@ -195,7 +210,14 @@ class _Threaded:
         if event.type == "ESC":
             job.cancel()
             return {"RUNNING_MODAL"}
-        if event.type != "TIMER":
+        if _is_undo_key(event):
+            # an undo while the worker runs would restore a scene this run then writes into, and
+            # mix its step with the earlier ones; the keys wait until it ends
+            if event.value == "PRESS":
+                self.report({"WARNING"}, f"CamPlace: {self.bl_label} is running; undo once it has finished "
+                                         "(Esc cancels it)")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER" or event.timer is not self._timer:
             return {"PASS_THROUGH"}
         if not job.done:
             text = f"CamPlace: {job.stage} {100 * job.fraction:.0f}%  (Esc: cancel)"
@@ -206,6 +228,7 @@ class _Threaded:
                 context.workspace.status_text_set(text)
             if context.area is not None:
                 context.area.header_text_set(text)
+            _redraw_sidebars(context)
             return {"RUNNING_MODAL"}
         self._stop_ui(context)
         return self._finish(context, job)
@@ -215,6 +238,18 @@ class _Threaded:
             self._job.cancel()
             self._job.join()
         self._stop_ui(context)
+
+
+def _is_undo_key(event) -> bool:
+    """Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y (Cmd on macOS): the default keymap's undo and redo."""
+    return event.type in ("Z", "Y") and (event.ctrl or event.oskey)
+
+
+def _redraw_sidebars(context) -> None:
+    for window in context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
 
 
 class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
@@ -228,8 +263,17 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
         return functools.partial(compute.plan, cell, context.scene.camplace.optimizer)
 
     def write(self, context, run):
-        plan = run.plan
-        scene_build.write_plan(context.scene, run.cell, plan)   # CellError (nothing changed) without cameras
+        plan, scene = run.plan, context.scene
+        if not plan.cameras:
+            # the earlier result stays; the reason stays in the panel until the next plan
+            why = "; ".join(pipeline.no_camera_reasons(run))
+            scene.camplace.plan_message = f"No camera found: {why}. The earlier result is kept."
+            self.report({"WARNING"}, f"CamPlace: no camera found: {why}; the earlier result is kept")
+            return
+        refs = results.capture_refs(context)
+        objs = scene_build.write_plan(scene, run.cell, plan)
+        results.record_plan(scene, plan, [o.name for o in objs])
+        results.restore_refs(context, refs, objs)
         self.report({"INFO"}, f"CamPlace: {len(plan.cameras)} camera(s), coverage {100 * plan.coverage:.2f}% "
                               f"(stop: {plan.stop_reason})")
 
@@ -274,7 +318,10 @@ class CAMPLACE_OT_evaluate(_Threaded, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return any(o.type == "CAMERA" for o in context.selected_objects)
+        if not any(o.type == "CAMERA" for o in context.selected_objects):
+            cls.poll_message_set("select the camera objects to evaluate")
+            return False
+        return super().poll(context)
 
     def bind(self, context):
         cams = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
@@ -284,8 +331,24 @@ class CAMPLACE_OT_evaluate(_Threaded, bpy.types.Operator):
 
     def write(self, context, run):
         names = [c.name for c in run.plan.cameras]
-        scene_build.write_results(context.scene, run.plan, names, "evaluation")
+        results.record_evaluation(context.scene, run.plan, names)   # beside the plan, never over it
         self.report({"INFO"}, f"CamPlace: {len(names)} camera(s) cover {100 * run.plan.coverage:.2f}%")
+
+
+class CAMPLACE_OT_look_through(bpy.types.Operator):
+    """Look through this camera: it becomes the scene camera and the 3D views show its view (Numpad 0 then too)"""
+    bl_idname = "camplace.look_through"
+    bl_label = "Look Through Camera"
+    bl_options = {"REGISTER", "UNDO"}
+    camera: StringProperty(name="Camera", description="Name of the camera object")
+
+    def execute(self, context):
+        obj = context.scene.objects.get(self.camera)
+        if obj is None or obj.type != "CAMERA":
+            self.report({"ERROR"}, f"CamPlace: no camera {self.camera!r} in the scene; plan again")
+            return {"CANCELLED"}
+        results.look_through(context, obj)
+        return {"FINISHED"}
 
 
 class CAMPLACE_OT_import_cell(bpy.types.Operator, ImportHelper):
@@ -297,14 +360,88 @@ class CAMPLACE_OT_import_cell(bpy.types.Operator, ImportHelper):
     filename_ext = ".toml"
     filter_glob: StringProperty(default="*.toml", options={"HIDDEN"})
 
+    def invoke(self, context, event):
+        # dropped on the viewport (FileHandler) the file is given: no file browser
+        if self.filepath:
+            return self.execute(context)
+        return ImportHelper.invoke(self, context, event)
+
     def execute(self, context):
+        before = set(context.scene.objects)
+        cube = untouched_factory_cube(context.scene)
         try:
             cell = scene_build.import_cell(context, self.filepath)
         except Exception as exc:
             self.report({"ERROR"}, _message(exc))
             return {"CANCELLED"}
+        new = [o for o in context.scene.objects if o not in before]
+        mark_cell_robot(self.filepath, new)
+        if cube is not None:
+            # the factory cube (2 m, at the origin) would hide the table and the robot
+            mesh = cube.data
+            bpy.data.objects.remove(cube, do_unlink=True)
+            if mesh.users == 0:
+                bpy.data.meshes.remove(mesh)
+        frame_objects(context, new)
         self.report({"INFO"}, f"CamPlace: imported {cell.name} ({len(cell.hazards)} hazard bodies, {cell.steps} steps)")
         return {"FINISHED"}
+
+
+def untouched_factory_cube(scene):
+    """Blender's startup cube when nobody changed it (name, place, size, mesh, no role), else None."""
+    obj = scene.objects.get("Cube")
+    if obj is None or obj.type != "MESH" or obj.camplace.role != "NONE" or obj.animation_data is not None:
+        return None
+    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or obj.keys():
+        return None
+    if any(abs(a - b) > 1e-6 for row_a, row_b in zip(obj.matrix_world, ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0),
+                                                                          (0, 0, 0, 1))) for a, b in zip(row_a, row_b)):
+        return None
+    verts = obj.data.vertices
+    if len(verts) != 8 or len(obj.data.polygons) != 6 or any(abs(abs(c) - 1.0) > 1e-6 for v in verts for c in v.co):
+        return None
+    return obj
+
+
+def mark_cell_robot(path, objs) -> None:
+    """Tag the hazards Import Cell made from the cell's [robot] with its name, so the Robot panel
+    can say where they came from (they are keyframed rigid bodies, not a posable URDF robot)."""
+    import tomllib
+    from pathlib import Path
+
+    try:
+        with open(bpy.path.abspath(path), "rb") as fh:
+            urdf = tomllib.load(fh).get("robot", {}).get("urdf")
+    except (OSError, tomllib.TOMLDecodeError):
+        return
+    if not urdf:
+        return
+    for obj in objs:
+        if extract.role(obj) == "HAZARD":
+            obj["camplace_cell_robot"] = Path(urdf).stem
+            obj["camplace_cell_file"] = str(path)
+
+
+def frame_objects(context, objs) -> None:
+    """Frame ``objs`` in every 3D view of the window (nothing without a window, e.g. batch mode)."""
+    if context.window is None or not objs:
+        return
+    layer = context.view_layer
+    for o in context.selected_objects:
+        o.select_set(False)
+    for o in objs:
+        if o.visible_get():
+            o.select_set(True)
+    workspace = next((o for o in objs if extract.role(o) == "WORKSPACE"), objs[0])
+    layer.objects.active = workspace
+    for area in context.window.screen.areas:
+        if area.type != "VIEW_3D":
+            continue
+        region = next((r for r in area.regions if r.type == "WINDOW"), None)
+        if region is None:
+            continue
+        with context.temp_override(area=area, region=region):
+            bpy.ops.view3d.view_selected()
 
 
 class CAMPLACE_OT_function_add(bpy.types.Operator):
@@ -334,7 +471,33 @@ class CAMPLACE_OT_function_remove(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class _DropOnViewport:
+    bl_file_extensions = ""
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+# Drag and drop onto the 3D view (Blender 4.1 and later have FileHandler).
+FILE_HANDLERS = ()
+if hasattr(bpy.types, "FileHandler"):
+    class CAMPLACE_FH_cell(_DropOnViewport, bpy.types.FileHandler):
+        bl_idname = "CAMPLACE_FH_cell"
+        bl_label = "CamPlace cell"
+        bl_import_operator = "camplace.import_cell"
+        bl_file_extensions = ".toml"
+
+    class CAMPLACE_FH_urdf(_DropOnViewport, bpy.types.FileHandler):
+        bl_idname = "CAMPLACE_FH_urdf"
+        bl_label = "CamPlace URDF robot"
+        bl_import_operator = "camplace.import_urdf"
+        bl_file_extensions = ".urdf"
+
+    FILE_HANDLERS = (CAMPLACE_FH_cell, CAMPLACE_FH_urdf)
+
+
 CLASSES = (CAMPLACE_OT_function_add, CAMPLACE_OT_function_remove, CAMPLACE_OT_add_workspace, CAMPLACE_OT_add_mount_volume, CAMPLACE_OT_add_access_plane,
            CAMPLACE_OT_add_worker_zone, CAMPLACE_OT_mark_hazard, CAMPLACE_OT_mark_static, CAMPLACE_OT_plan,
            CAMPLACE_OT_compute_importance,
-           CAMPLACE_OT_evaluate, CAMPLACE_OT_import_cell)
+           CAMPLACE_OT_evaluate, CAMPLACE_OT_look_through, CAMPLACE_OT_import_cell)

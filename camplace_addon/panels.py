@@ -26,44 +26,129 @@ class CAMPLACE_PT_main(_Panel, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("camplace.mark_hazard")
         row.operator("camplace.mark_static")
+
+
+class CAMPLACE_PT_object(_Panel, bpy.types.Panel):
+    """The active object's part in the cell (its own panel, so the buttons above never move)."""
+    bl_idname = "CAMPLACE_PT_object"
+    bl_label = "Active Object"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None
+
+    def draw(self, context):
         obj = context.active_object
-        if obj is not None:
-            box = layout.box()
-            box.label(text=obj.name, icon="OBJECT_DATA")
-            box.prop(obj.camplace, "role", text="Role")
-            if obj.camplace.role == "MOUNT_VOLUME":
-                box.prop(obj.camplace, "spacing")
-            elif obj.camplace.role in ("ACCESS_PLANE", "WORKER_ZONE"):
-                box.prop(obj.camplace, "l_max")
+        col = _split(self.layout)
+        col.label(text=obj.name, icon="OBJECT_DATA")
+        col.prop(obj.camplace, "role", text="Role")
+        if obj.camplace.role == "MOUNT_VOLUME":
+            col.prop(obj.camplace, "spacing")
+        elif obj.camplace.role in ("ACCESS_PLANE", "WORKER_ZONE"):
+            col.prop(obj.camplace, "l_max")
+
+
+def _split(layout):
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout.column()
 
 
 class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
+    """The planner settings, in three sub-panels (short labels: each reads at the default width)."""
     bl_idname = "CAMPLACE_PT_settings"
     bl_label = "Settings"
     bl_parent_id = "CAMPLACE_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        self.layout.label(text="Importance, camera and planner", icon="PREFERENCES")
+
+
+class CAMPLACE_PT_settings_importance(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_importance"
+    bl_label = "Importance"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
         s = context.scene.camplace
-        col = layout.column()
-        for name in ("voxel_size", "steps", "l_d", "l_v", "w_d", "w_v", "access_l_max", "camera_preset"):
-            col.prop(s, name)
-        if s.camera_preset == "custom":
-            for name in ("hfov", "vfov", "width", "height", "near", "far"):
-                col.prop(s, name)
-        for name in ("candidate_spacing", "max_cameras", "target_coverage", "visibility", "memory_limit_gb", "threads"):
-            col.prop(s, name)
-        box = layout.box()
-        box.label(text="Further classification functions")
+        col = _split(self.layout)
+        col.prop(s, "voxel_size", text="Voxel Size")
+        col.prop(s, "steps")
+        col.prop(s, "l_d")
+        col.prop(s, "l_v")
+        col.prop(s, "w_d")
+        col.prop(s, "w_v")
+        col.prop(s, "access_l_max", text="Access l_max")
+        box = self.layout.box()
+        box.label(text="Further functions (eq. 4)")
         for i, f in enumerate(s.functions):
             row = box.row(align=True)
             row.prop(f, "name", text="")
             row.prop(f, "weight", text="w")
-            row.prop(f, "params", text="")
             row.operator("camplace.function_remove", text="", icon="X").index = i
-        box.operator("camplace.function_add", icon="ADD")
+            box.prop(f, "params", text="")
+        box.operator("camplace.function_add", text="Add Function", icon="ADD")
+
+
+class CAMPLACE_PT_settings_camera(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_camera"
+    bl_label = "Camera"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
+        s = context.scene.camplace
+        col = _split(self.layout)
+        col.prop(s, "camera_preset", text="Model")
+        if s.camera_preset == "custom":
+            col.prop(s, "hfov", text="H. FOV")
+            col.prop(s, "vfov", text="V. FOV")
+            col.prop(s, "width")
+            col.prop(s, "height")
+            col.prop(s, "near")
+            col.prop(s, "far")
+
+
+class CAMPLACE_PT_settings_planner(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_planner"
+    bl_label = "Planner"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
+        s = context.scene.camplace
+        col = _split(self.layout)
+        col.prop(s, "candidate_spacing", text="Spacing")
+        col.prop(s, "max_cameras", text="Cameras")
+        col.prop(s, "target_coverage", text="Target")
+        col.prop(s, "visibility")
+        col.prop(s, "memory_limit_gb", text="Memory (GB)")
+        col.prop(s, "threads")
+
+
+def _short(name: str) -> str:
+    return name[len("CamPlace "):] if name.startswith("CamPlace ") else name
+
+
+def _stale_box(layout, reasons, what):
+    box = layout.box()
+    box.alert = True
+    box.label(text=f"Stale: the {what} no longer holds", icon="ERROR")
+    for reason in reasons[:4]:
+        box.label(text=reason)
+    if len(reasons) > 4:
+        box.label(text=f"… and {len(reasons) - 4} more changes")
+    box.label(text="Plan or Evaluate again")
+
+
+def _result_rows(layout, items, scene):
+    col = layout.column(align=True)
+    for r in items:
+        row = col.row(align=True)
+        row.label(text=f"{_short(r.camera)}: +{100 * r.gain:.1f} % → {100 * r.coverage:.1f} %")
+        if r.camera in scene.objects:
+            op = row.operator("camplace.look_through", text="", icon="HIDE_OFF")
+            op.camera = r.camera
 
 
 class CAMPLACE_PT_results(_Panel, bpy.types.Panel):
@@ -72,17 +157,52 @@ class CAMPLACE_PT_results(_Panel, bpy.types.Panel):
     bl_parent_id = "CAMPLACE_PT_main"
 
     def draw(self, context):
+        from . import compute, results
         layout = self.layout
-        s = context.scene.camplace
-        layout.prop(s, "optimizer")
+        scene = context.scene
+        s = scene.camplace
+        row = layout.row()
+        row.use_property_split = False
+        row.prop(s, "optimizer", text="")
         col = layout.column(align=True)
         col.operator("camplace.compute_importance", icon="LIGHTPROBE_VOLUME")
         col.operator("camplace.plan", icon="VIEW_CAMERA")
-        col.operator("camplace.evaluate", icon="CHECKMARK")
-        if s.result_kind:
-            layout.label(text=f"{s.result_kind.capitalize()}: coverage {100 * s.coverage:.2f}%")
-            for r in s.results:
-                layout.label(text=f"{r.camera}: +{100 * r.gain:.2f}% → {100 * r.coverage:.2f}%")
+        col.operator("camplace.evaluate", text="Evaluate Selected", icon="CHECKMARK")
+        for label, job in compute.ACTIVE_JOBS.items():
+            text = f"{label}: {job.stage} (Esc cancels)"
+            if hasattr(layout, "progress"):   # Blender 4.0 and later
+                layout.progress(factor=job.fraction, type="BAR", text=text)
+            else:
+                layout.label(text=f"{text} {100 * job.fraction:.0f} %", icon="TIME")
+        if s.plan_message:
+            box = layout.box()
+            box.alert = True
+            for i, line in enumerate(_wrap(s.plan_message, 40)):
+                box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+        if s.result_kind == "plan":
+            layout.label(text=f"Plan: coverage {100 * s.coverage:.2f} %", icon="VIEW_CAMERA")
+            stale = results.stale_reasons(scene, "plan")
+            if stale:
+                _stale_box(layout, stale, "plan")
+            _result_rows(layout, s.results, scene)
+        if len(s.evaluation):
+            layout.label(text=f"Evaluation: coverage {100 * s.evaluation_coverage:.2f} %", icon="CHECKMARK")
+            stale = results.stale_reasons(scene, "evaluation")
+            if stale:
+                _stale_box(layout, stale, "evaluation")
+            _result_rows(layout, s.evaluation, scene)
+
+
+def _wrap(text: str, width: int) -> list:
+    """Words of ``text`` in lines of at most ``width`` characters (labels do not wrap by themselves)."""
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    return lines + ([line] if line else [])
 
 
 class CAMPLACE_PT_robot(_Panel, bpy.types.Panel):
@@ -96,7 +216,15 @@ class CAMPLACE_PT_robot(_Panel, bpy.types.Panel):
         layout.operator("camplace.import_urdf", icon="IMPORT")
         root = robot.active_root(context)
         if root is None:
-            layout.label(text="No CamPlace robot in the scene")
+            from_cell = robot.cell_robots(context.scene)
+            if not from_cell:
+                layout.label(text="No CamPlace robot in the scene")
+            for name, links in from_cell.items():
+                box = layout.box()
+                box.label(text=f"{name} (from the cell file)", icon="ARMATURE_DATA")
+                box.label(text=f"{len(links)} links keyframed over the cycle")
+                box.label(text="Its waypoints are the cell file's:")
+                box.label(text="edit them there and Import Cell again")
             return
         layout.label(text=root.name, icon="ARMATURE_DATA")
         col = layout.column(align=True)
@@ -122,4 +250,6 @@ class CAMPLACE_PT_images(_Panel, bpy.types.Panel):
         col.operator("camplace.render", text="Render Coverage", icon="RENDER_STILL").view = "coverage"
 
 
-CLASSES = (CAMPLACE_PT_main, CAMPLACE_PT_settings, CAMPLACE_PT_results, CAMPLACE_PT_robot, CAMPLACE_PT_images)
+CLASSES = (CAMPLACE_PT_main, CAMPLACE_PT_results, CAMPLACE_PT_settings, CAMPLACE_PT_settings_importance,
+           CAMPLACE_PT_settings_camera, CAMPLACE_PT_settings_planner, CAMPLACE_PT_robot, CAMPLACE_PT_images,
+           CAMPLACE_PT_object)

@@ -13,11 +13,14 @@ left in place and named in the console, and extraction refuses it with the objec
 """
 
 import math
+import os
+import site
+import sys
 
 import bpy
 from bpy.app.handlers import persistent
-from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from ..core.planner import builtin_optimizers
 
@@ -72,6 +75,8 @@ class CamPlaceResult(bpy.types.PropertyGroup):
     camera: StringProperty(name="Camera", description="Name of the camera object")
     gain: FloatProperty(name="Gain", description="Fraction of the total importance this camera adds", subtype="FACTOR")
     coverage: FloatProperty(name="Coverage", description="Cumulative coverage c_rel after this camera", subtype="FACTOR")
+    matrix: FloatVectorProperty(name="Matrix", size=16, description="The camera's world matrix when the result was "
+                                "computed (row-major): a camera moved since is marked stale")
 
 
 class CamPlaceJointValue(bpy.types.PropertyGroup):
@@ -140,9 +145,16 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
                                "sets it to the cell's first sample time)", default=0.0, unit="TIME_ABSOLUTE")
     cell_name: StringProperty(name="Cell Name", description="Name of the cell in result files (empty: the .blend's name)")
     results: CollectionProperty(type=CamPlaceResult)
-    coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan or evaluation",
+    coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan",
                             subtype="FACTOR", default=0.0)
-    result_kind: StringProperty(name="Result", description="'plan' or 'evaluation' (empty: none yet)")
+    result_kind: StringProperty(name="Result", description="'plan' once a plan was made (empty: none yet)")
+    plan_signature: StringProperty(name="Plan Cell", description="The cell the plan was computed for (stale check)")
+    plan_message: StringProperty(name="Plan Message", description="Why the last Plan found no camera (the earlier "
+                                 "result was kept); empty after a plan with cameras")
+    evaluation: CollectionProperty(type=CamPlaceResult)
+    evaluation_coverage: FloatProperty(name="Evaluation Coverage", description="Coverage c_rel of the last evaluation "
+                                       "of selected cameras", subtype="FACTOR", default=0.0)
+    evaluation_signature: StringProperty(name="Evaluation Cell", description="The cell the evaluation was computed for")
     waypoints: CollectionProperty(type=CamPlaceWaypoint)
 
 
@@ -156,8 +168,92 @@ class CamPlaceObjectSettings(bpy.types.PropertyGroup):
     l_max: _length("l_max", "Access plane / worker zone: reach of its weight (0: the scene's Access l_max)", 0.0, min=0.0)
 
 
+# ---------------------------------------------------------------------------------------------
+# add-on preferences: where robot descriptions are found
+
+ROS_VAR = "ROS_PACKAGE_PATH"
+_ENV_AT_REGISTER = {}
+
+
+def _folders(text: str) -> list:
+    return [p.strip() for p in text.replace("\n", os.pathsep).split(os.pathsep) if p.strip()]
+
+
+def example_robot_data(extra=()) -> list:
+    """Folders ``.../share`` holding ``example-robot-data`` (pip's ``cmeel.prefix/share``) in
+    Blender's own Python (bundled and user site-packages, ``sys.path``) and in ``extra`` folders."""
+    roots = list(extra) + list(site.getsitepackages()) + [site.getusersitepackages()] + list(sys.path)
+    found = []
+    for root in roots:
+        for share in (os.path.join(root, "cmeel.prefix", "share"), root, os.path.join(root, "share")):
+            if os.path.isdir(os.path.join(share, "example-robot-data")) and share not in found:
+                found.append(share)
+    return found
+
+
+def search_roots(paths_text: str) -> list:
+    """The package roots a ``package://`` URI is looked up in: each preference folder (and its
+    ``cmeel.prefix/share`` when it is a site-packages folder), then every example-robot-data found."""
+    roots = []
+    for folder in _folders(paths_text):
+        folder = os.path.expanduser(folder)
+        for root in (folder, os.path.join(folder, "cmeel.prefix", "share")):
+            if os.path.isdir(root) and root not in roots:
+                roots.append(root)
+    for share in example_robot_data(_folders(paths_text)):
+        if share not in roots:
+            roots.append(share)
+    return roots
+
+
+def apply_search_paths(paths_text: str) -> None:
+    """Put :func:`search_roots` in front of the ``ROS_PACKAGE_PATH`` Blender was started with (the
+    core resolves ``package://`` through it), so nobody has to set it before starting Blender."""
+    original = _ENV_AT_REGISTER.get(ROS_VAR)
+    parts = search_roots(paths_text) + ([original] if original else [])
+    if parts:
+        os.environ[ROS_VAR] = os.pathsep.join(parts)
+    else:
+        os.environ.pop(ROS_VAR, None)
+
+
+def addon_preferences(context=None):
+    """This add-on's preferences, or None (e.g. a test that registered the classes by hand)."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(CamPlacePreferences.bl_idname)
+    return addon.preferences if addon is not None else None
+
+
+def _paths_changed(self, context):
+    apply_search_paths(self.robot_paths)
+
+
+class CamPlacePreferences(bpy.types.AddonPreferences):
+    """Edit ▸ Preferences ▸ Add-ons ▸ CamPlace."""
+
+    # the extension's package (bl_ext.<repository>.camplace), the parent of this module's package
+    bl_idname = __package__.rpartition(".")[0]
+
+    robot_paths: StringProperty(
+        name="Robot Description Folders", subtype="NONE", update=_paths_changed,
+        description="Folders where package:// meshes of URDF files are looked up (separated by "
+        f"'{os.pathsep}'): ROS package folders, or the site-packages of a Python with example-robot-data")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "robot_paths")
+        found = example_robot_data(_folders(self.robot_paths))
+        if found:
+            for share in found:
+                layout.label(text=f"example-robot-data: {share}", icon="CHECKMARK")
+        else:
+            layout.label(text="example-robot-data not found: pip install it into Blender's Python, or add the",
+                         icon="INFO")
+            layout.label(text="site-packages folder of a Python that has it above")
+
+
 CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceFunction, CamPlaceSettings,
-           CamPlaceObjectSettings)
+           CamPlaceObjectSettings, CamPlacePreferences)
 
 
 def set_role(obj, role: str) -> None:
@@ -206,10 +302,19 @@ def register_extra() -> None:
     bpy.types.Scene.camplace = PointerProperty(type=CamPlaceSettings)
     bpy.types.Object.camplace = PointerProperty(type=CamPlaceObjectSettings)
     bpy.app.handlers.load_post.append(_migrate_on_load)
+    _ENV_AT_REGISTER[ROS_VAR] = os.environ.get(ROS_VAR)
+    prefs = addon_preferences()
+    apply_search_paths(prefs.robot_paths if prefs is not None else "")
 
 
 def unregister_extra() -> None:
     if _migrate_on_load in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(_migrate_on_load)
+    if ROS_VAR in _ENV_AT_REGISTER:
+        original = _ENV_AT_REGISTER.pop(ROS_VAR)
+        if original is None:
+            os.environ.pop(ROS_VAR, None)
+        else:
+            os.environ[ROS_VAR] = original
     del bpy.types.Object.camplace
     del bpy.types.Scene.camplace

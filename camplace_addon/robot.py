@@ -106,6 +106,17 @@ def active_root(context):
     return roots[0] if roots else None
 
 
+def cell_robots(scene) -> dict:
+    """{robot name: [hazard objects]} of robots Import Cell made from a cell's [robot] (keyframed
+    rigid links, no joint properties: their motion comes from the cell file's waypoints)."""
+    out = {}
+    for obj in scene.objects:
+        name = obj.get("camplace_cell_robot")
+        if isinstance(name, str) and role(obj) == "HAZARD":
+            out.setdefault(name, []).append(obj)
+    return {k: sorted(v, key=lambda o: o.name) for k, v in sorted(out.items())}
+
+
 def link_objects(root):
     return sorted((o for o in bpy.data.objects if o.get("camplace_robot") == root.name and "camplace_link" in o),
                   key=lambda o: o.name)
@@ -199,6 +210,12 @@ class CAMPLACE_OT_import_urdf(bpy.types.Operator, ImportHelper):
 
     filename_ext = ".urdf"
     filter_glob: StringProperty(default="*.urdf", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        # dropped on the viewport (FileHandler) the file is given: no file browser
+        if self.filepath:
+            return self.execute(context)
+        return ImportHelper.invoke(self, context, event)
 
     def execute(self, context):
         try:

@@ -108,6 +108,51 @@ def evaluate_cell(cell: Workcell, poses, names=None, cache=None, progress=None, 
     return PlanRun(cell, prepared, imp, result)
 
 
+def importance_cell(cell: Workcell, cache=None, progress=None, registry=None) -> tuple:
+    """(Prepared, ImportanceMap) of ``cell``: occupancy, support and importance only — no sight
+    lines are traced (what showing the importance map needs; a plan traces them later)."""
+    prepared = prepare_cell(cell, cache, progress, trace_candidates=False, registry=registry)
+    return prepared, importance_for(prepared, registry=registry)
+
+
+def no_camera_reasons(run: PlanRun) -> list:
+    """Why a plan holds no camera, one sentence per mount volume, e.g. "none of the 12 candidates
+    of 'front' sees any importance: they lie inside 'table'".
+
+    A candidate lies inside a static obstacle when that obstacle's mesh is closed and contains it;
+    otherwise its sight lines are blocked or the hazard lies beyond the camera's depth range.
+    """
+    import trimesh
+
+    cell, prepared = run.cell, run.prepared
+    if float(run.importance.importance.sum()) <= 0.0:
+        return ["no voxel has any importance (the hazard never comes near the access planes / worker zones?)"]
+    pts, owner = prepared.candidates, prepared.candidate_volume
+    inside = [None] * len(pts)
+    for mesh in cell.static:
+        tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+        if not tm.is_watertight:
+            continue
+        for i in map(int, (i for i, hit in enumerate(tm.contains(pts)) if hit)):
+            inside[i] = inside[i] or mesh.name
+    reasons = []
+    for v, vol in enumerate(cell.mount_volumes):
+        idx = [i for i in range(len(pts)) if owner[i] == v]
+        names = sorted({inside[i] for i in idx if inside[i]})
+        k = sum(1 for i in idx if inside[i])
+        head = f"none of the {len(idx)} candidates of {vol.name!r} sees any importance"
+        where = " and ".join(repr(n) for n in names)
+        if idx and k == len(idx):
+            reasons.append(f"{head}: they lie inside {where}")
+        elif k:
+            reasons.append(f"{head}: {k} lie inside {where}, the others' sight lines are blocked or the hazard "
+                           f"lies beyond the camera's {cell.camera.far:g} m depth range")
+        else:
+            reasons.append(f"{head}: their sight lines are blocked or the hazard lies beyond the camera's "
+                           f"{cell.camera.far:g} m depth range")
+    return reasons
+
+
 def plan_files(run: PlanRun) -> dict:
     """{file name: content} of a plan's output set, for :func:`camplace.export.write_outputs`."""
     return {"plan.json": plan_document(run.cell, run.plan),

@@ -10,6 +10,8 @@
 #                       (test-blender also installs the core there as `camplace`, editable)
 #   extension           one zip per platform in $(EXT_DIST)/, each validated
 #   test-blender        tier 1: build the zips, then pytest tests/blender inside the bpy module
+#   test-blender42, test-blender45 (test-blender-lts: both)   tier 1 in the LTS lines' bpy modules
+#                       (.venv-bpy42: bpy 4.2.23, .venv-bpy45: bpy 4.5.17; the add-on's test files)
 #   blender-chroot      provision the Debian trixie chroot with a real Blender 4.3 ($(CAMPLACE_CHROOT))
 #   blender-real-check  tier 2: install the linux zip into real Blender, GUI screenshot (out/real_blender/)
 #   blender-real-addon-check  tier 2: the add-on's batch commands and modal plan in real Blender,
@@ -95,6 +97,41 @@ extension: blender-wheels $(BPY_STAMP)
 
 test-blender: extension $(BPY_CORE_STAMP)
 	cd $(CAMPLACE_ROOT) && $(BPY_VENV)/bin/python -m pytest tests/blender
+
+# The two LTS lines the manifest's blender_version_min = 4.2 promises, each in its own venv
+# (bpy pulls the numpy it was built with).  They run the add-on tests (test_addon.py: every
+# operator, panel and property in the module of that version) and the install of the built zip
+# (test_extension_install.py); the extension build itself is checked once, in test-blender.
+BPY_LTS_TESTS ?= tests/blender/test_addon.py tests/blender/test_extension_install.py tests/blender/test_designer.py
+define BPY_LTS_TIER
+BPY_VENV_$(1)  ?= $$(CAMPLACE_ROOT)/.venv-bpy$(1)
+BPY_STAMP_$(1)  = $$(BPY_VENV_$(1))/.camplace-bpy-venv
+BPY_SPEC_$(1)   = $$(BPY_BASE_PYTHON) bpy==$(2) pytest==$$(BPY_PYTEST_VERSION) core-editable
+ifneq ($$(BPY_SPEC_$(1)),$$(shell cat $$(BPY_STAMP_$(1)) 2>/dev/null))
+.PHONY: $$(BPY_STAMP_$(1))
+endif
+$$(BPY_STAMP_$(1)): $$(CAMPLACE_ROOT)/scripts/wheels.lock.json $$(CAMPLACE_ROOT)/pyproject.toml | blender-wheels
+	rm -rf $$(BPY_VENV_$(1))
+	$$(BPY_BASE_PYTHON) -m venv $$(BPY_VENV_$(1))
+	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check bpy==$(2) pytest==$$(BPY_PYTEST_VERSION)
+	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-index \
+	    $$$$($$(PYTHON) $$(CAMPLACE_ROOT)/scripts/fetch_wheels.py --list linux-x64 3.11)
+	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e $$(CAMPLACE_ROOT)
+	cd /tmp && $$(BPY_VENV_$(1))/bin/python -c "import bpy, numpy, camplace; \
+	    assert bpy.app.version_string.startswith('$(2)'), bpy.app.version_string; \
+	    print('bpy-venv$(1):', bpy.app.version_string, 'numpy', numpy.__version__)"
+	echo '$$(BPY_SPEC_$(1))' >$$@
+bpy-venv$(1): $$(BPY_STAMP_$(1))
+test-blender$(1): extension $$(BPY_STAMP_$(1))
+	cd $$(CAMPLACE_ROOT) && CAMPLACE_BPY_SERIES=$(3) $$(BPY_VENV_$(1))/bin/python -m pytest $$(BPY_LTS_TESTS)
+.PHONY: bpy-venv$(1) test-blender$(1)
+endef
+BPY42_VERSION ?= 4.2.23
+BPY45_VERSION ?= 4.5.17
+$(eval $(call BPY_LTS_TIER,42,$(BPY42_VERSION),4.2))
+$(eval $(call BPY_LTS_TIER,45,$(BPY45_VERSION),4.5))
+test-blender-lts: test-blender42 test-blender45
+.PHONY: test-blender-lts
 
 blender-chroot:
 	$(CAMPLACE_ROOT)/scripts/provision_blender_chroot.sh

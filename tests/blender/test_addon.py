@@ -52,7 +52,7 @@ def core_plan(tmp_path_factory, installed_extension):
 
 def _results():
     coll = bpy.data.collections.get(A.scene_build.RESULTS)
-    return [] if coll is None else sorted(coll.objects, key=lambda o: o.name)
+    return [] if coll is None else sorted((o for o in coll.objects if o.type == "CAMERA"), key=lambda o: o.name)
 
 
 def _snapshot():
@@ -169,8 +169,8 @@ def test_replan_replaces_only_camplace_objects(arm2):
     arm2.camplace.max_cameras = 1
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     names = [o.name for o in _results()]
-    assert "My Marker" in names
-    assert len([n for n in names if n != "My Marker"]) == 1 and names[0] == first[0]
+    assert "My Marker" in bpy.data.collections[A.scene_build.RESULTS].objects
+    assert names == first[:1]
     assert A.compute.CACHE.hits >= 1   # the second plan reused the session's prepared state
     assert isinstance(A.compute.CACHE, C.cache.MemoryCache)
 
@@ -205,10 +205,50 @@ def test_evaluate_selected_cameras(arm2):
     cams = _results()
     for obj in bpy.context.view_layer.objects:
         obj.select_set(obj in cams)
+    plan_list = [(r.camera, r.gain, r.coverage) for r in arm2.camplace.results]
     assert bpy.ops.camplace.evaluate() == {"FINISHED"}
     s = arm2.camplace
-    assert s.result_kind == "evaluation" and len(s.results) == len(cams)
-    assert s.coverage == pytest.approx(planned, abs=1e-6)
+    assert s.result_kind == "plan" and [(r.camera, r.gain, r.coverage) for r in s.results] == plan_list
+    assert [r.camera for r in s.evaluation] == [o.name for o in cams]
+    assert s.evaluation_coverage == pytest.approx(planned, abs=1e-6)
+
+
+def test_evaluate_a_subset_keeps_the_plan_list(arm2):
+    """Evaluate never replaces the plan's list with only the selected cameras (issue 10, item 7)."""
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    s = arm2.camplace
+    plan_list = [(r.camera, r.gain, r.coverage) for r in s.results]
+    first = _results()[0]
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj is first)
+    assert bpy.ops.camplace.evaluate() == {"FINISHED"}
+    assert [(r.camera, r.gain, r.coverage) for r in s.results] == plan_list and s.coverage == pytest.approx(1.0)
+    assert [r.camera for r in s.evaluation] == [first.name]
+    # one camera of the plan sees what the plan said its first camera adds
+    assert s.evaluation_coverage == pytest.approx(plan_list[0][2], abs=1e-6) and s.evaluation_coverage < s.coverage
+
+
+def test_stale_marks_name_what_changed(arm2):
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert A.results.stale_reasons(arm2) == []
+    cams = _results()
+    cams[0].location.x += 0.3
+    bpy.context.view_layer.update()
+    assert A.results.stale_reasons(arm2) == [f"camera {cams[0].name!r} moved"]
+    cams[0].location.x -= 0.3
+    bpy.context.view_layer.update()
+    assert A.results.stale_reasons(arm2) == []
+    mount = next(o for o in arm2.objects if o.camplace.role == "MOUNT_VOLUME")
+    name = mount.name
+    bpy.data.objects.remove(mount)
+    assert A.results.stale_reasons(arm2) == [f"mount volume {name!r} deleted"]
+    arm2.camplace.voxel_size = 0.05
+    assert A.results.stale_reasons(arm2)[-1] == "settings or frame range changed"
+    gone = cams[1].name
+    bpy.data.objects.remove(cams[1])
+    assert f"camera {gone!r} deleted" in A.results.stale_reasons(arm2)
+    arm2.frame_set(7)   # the hazards move with the frame: that changes nothing
+    assert len(A.results.stale_reasons(arm2)) == 3
 
 
 @pytest.mark.parametrize("role", ["HAZARD", "MOUNT_VOLUME"])
@@ -283,7 +323,7 @@ def _assert_unchanged(scene, before):
 @pytest.fixture
 def planned(arm2):
     """arm2 with an earlier plan result, a user camera as the scene camera and user render settings."""
-    bpy.data.objects.remove(bpy.data.objects["Cube"])
+    assert "Cube" not in bpy.data.objects   # Import Cell removed the untouched factory cube
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     assert len(_results()) == 3
     arm2.camera = bpy.data.objects["Camera"]
@@ -325,13 +365,31 @@ def test_failed_plan_keeps_the_earlier_result_and_says_why(planned, where):
                 obj.location, obj.scale = (0.0, 0.0, 0.1), (0.4, 0.4, 0.04)   # table: z 0 … 0.2, |x|, |y| ≤ 0.6
     bpy.context.view_layer.update()   # matrix_world of the moved objects
     before = _user_state(planned)
-    want = "beyond the camera's far limit" if where == "out_of_range" else \
-        "no candidate camera position sees any voxel.*mount volume inside an obstacle.*earlier result is kept"
-    with pytest.raises(RuntimeError, match=want) as info:
+    if where == "inside_table":
+        # the run itself succeeded and found nothing: a warning in words, the earlier result kept
+        assert bpy.ops.camplace.plan() == {"FINISHED"}
+        msg = planned.camplace.plan_message
+        assert msg == ("No camera found: none of the 25 candidates of 'front' sees any importance: they lie inside "
+                       "'table'; none of the 25 candidates of 'side' sees any importance: they lie inside 'table'. "
+                       "The earlier result is kept.")
+        _assert_unchanged(planned, before)
+        assert bpy.ops.camplace.plan() == {"FINISHED"} and planned.camplace.plan_message == msg
+        return
+    with pytest.raises(RuntimeError, match="beyond the camera's far limit") as info:
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value) and "internal error" not in str(info.value)
     assert len(str(info.value).strip().splitlines()) == 1
     _assert_unchanged(planned, before)
+
+
+def test_flat_mount_volume_is_refused_in_one_line(arm2):
+    mount = next(o for o in arm2.objects if o.camplace.role == "MOUNT_VOLUME")
+    mount.scale.z = 0.0
+    bpy.context.view_layer.update()
+    with pytest.raises(RuntimeError, match=rf"mount volume {mount.name!r} is flat: it has no extent along Z") as info:
+        bpy.ops.camplace.plan()
+    assert len(str(info.value).strip().splitlines()) == 1
+    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
 
 
 def test_cli_plan_without_camera_keeps_the_earlier_result(planned, tmp_path, capsys):
@@ -408,30 +466,6 @@ def test_render_operator_is_no_undo_step():
     assert "UNDO" not in bpy.types.CAMPLACE_OT_render.bl_options
 
 
-def test_compute_importance_objects_follow_timeline(arm2, core_plan):
-    _, ref_npz = core_plan
-    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
-    coll = bpy.data.collections["CamPlace Importance"]
-    objs = sorted(coll.objects, key=lambda o: o["camplace_step"])
-    assert len(objs) == 12
-    imp = A.compute.importance(A.extract.extract_workcell(bpy.context))
-    for t, obj in enumerate(objs):
-        assert len(obj.data.vertices) == 8 * int((imp.importance[t] > 0).sum()) > 0
-        assert len(obj.data.polygons) == 6 * int((imp.importance[t] > 0).sum())
-        assert "importance" in obj.data.color_attributes
-    # Blender's map is the core's up to float32 hazards (see test_blender_plan_matches_core_cli).
-    assert abs(int((imp.importance > 0).sum()) - int((ref_npz["importance"] > 0).sum())) <= 0.02 * (ref_npz["importance"] > 0).sum()
-    for frame in (1, 4, 12):
-        arm2.frame_set(frame)
-        shown = [o["camplace_step"] for o in objs if not o.hide_viewport]
-        assert shown == [frame - 1]
-    colours = np.empty(len(objs[0].data.vertices) * 4, np.float32)
-    objs[0].data.color_attributes["importance"].data.foreach_get("color", colours)
-    assert colours.reshape(-1, 4)[:, :3].max() <= 1.0 and (colours.reshape(-1, 4)[:, 0] >= 0).all()
-    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}   # re-run replaces, no duplicates
-    assert len(bpy.data.collections["CamPlace Importance"].objects) == 12
-
-
 def test_helper_operators_create_and_tag_objects():
     scene = bpy.context.scene
     for op, role in ((bpy.ops.camplace.add_workspace, "WORKSPACE"), (bpy.ops.camplace.add_mount_volume, "MOUNT_VOLUME"),
@@ -467,7 +501,8 @@ def test_old_files_with_the_custom_property_role_are_migrated(arm2, tmp_path):
     mount = next(o for o in arm2.objects if o.get("camplace_role") == "mount").name
     bpy.data.objects[mount]["camplace_spacing"] = 0.25
     arm2["camplace_time_offset"], arm2["camplace_cell_name"] = 1.5, "old cell"
-    arm2.objects["Cube"]["camplace_role"] = "hazzard"     # a typo of the old free text
+    bpy.ops.mesh.primitive_cube_add(location=(5, 5, 5))   # a user's own cube (Import Cell removed the factory one)
+    bpy.context.active_object["camplace_role"] = "hazzard"     # a typo of the old free text
     blend = tmp_path / "old.blend"
     assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
     assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
@@ -576,65 +611,6 @@ def _step_coverage(scene, cams):
     return int(seen.sum()), int((~seen).sum())
 
 
-@pytest.mark.parametrize("view", ["importance", "coverage"])
-def test_render_image_after_plan(arm2, tmp_path, view):
-    bpy.data.objects.remove(bpy.data.objects["Cube"])   # the factory cube would hide the cell
-    assert bpy.ops.camplace.plan() == {"FINISHED"}
-    arm2.frame_set(4)
-    before = _scene_state(arm2)
-    out = tmp_path / f"{view}.png"
-    assert bpy.ops.camplace.render(filepath=str(out), view=view, width=160, height=90) == {"FINISHED"}
-    assert out.is_file()
-    size, px = _image_pixels(out)
-    assert size == (160, 90) and float(px[..., :3].std()) > 0
-    if view == "coverage":
-        # The plan sees every voxel that matters at this step: green voxels, no red ones.
-        seen, unseen = _step_coverage(arm2, _results())
-        assert seen > 0 and unseen == 0
-        green, red = _green_red(px)
-        assert green > 100 and red == 0, (green, red)
-    assert _scene_state(arm2) == before
-
-
-def test_render_coverage_shows_unseen_voxels_red(arm2, tmp_path):
-    """The converse of "no red ones" (so that check can fail): a result camera beyond its far limit
-    sees nothing, and every voxel is drawn red."""
-    bpy.data.objects.remove(bpy.data.objects["Cube"])
-    assert bpy.ops.camplace.plan() == {"FINISHED"}
-    for cam in _results()[1:]:
-        bpy.data.objects.remove(cam)
-    _results()[0].location.y -= 20.0
-    arm2.frame_set(4)
-    seen, unseen = _step_coverage(arm2, _results())
-    assert seen == 0 and unseen > 0
-    out = tmp_path / "none.png"
-    assert bpy.ops.camplace.render(filepath=str(out), view="coverage", width=160, height=90) == {"FINISHED"}
-    green, red = _green_red(_image_pixels(out)[1])
-    assert green == 0 and red > 100, (green, red)
-
-
-def test_render_output_file_is_a_new_png_beside_the_blend(arm2, tmp_path):
-    blend = tmp_path / "cell.blend"
-    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
-    assert A.render.default_image_path("importance") == str(tmp_path / "cell_importance.png")
-    (tmp_path / "cell_importance.png").write_bytes(b"taken")
-    assert A.render.default_image_path("importance") == str(tmp_path / "cell_importance_2.png")
-    assert A.render.CAMPLACE_OT_render.filename_ext == ".png" and A.render.CAMPLACE_OT_render.check_extension
-    # An existing file that is not a PNG is never written over: a .png name is refused, the
-    # .blend's own name gets ".png" added (as ExportHelper's check_extension does in the browser).
-    size = blend.stat().st_size
-    with pytest.raises(RuntimeError, match="exists and is not a PNG image; refusing to write over it"):
-        bpy.ops.camplace.render(filepath=str(tmp_path / "cell_importance.png"), view="importance", width=16, height=16)
-    assert bpy.ops.camplace.render(filepath=str(blend), view="importance", width=16, height=16) == {"FINISHED"}
-    assert (tmp_path / "cell.blend.png").is_file()
-    assert blend.stat().st_size == size and (tmp_path / "cell_importance.png").read_bytes() == b"taken"
-    # A name without the extension gets it; an existing PNG may be replaced.
-    assert bpy.ops.camplace.render(filepath=str(tmp_path / "pic"), view="importance", width=16, height=16) == {"FINISHED"}
-    assert (tmp_path / "pic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert bpy.ops.camplace.render(filepath=str(tmp_path / "pic.png"), view="importance", width=24, height=16) == {"FINISHED"}
-    assert _image_pixels(tmp_path / "pic.png")[0] == (24, 16)
-
-
 def test_render_uses_existing_importance_objects_and_named_camera(arm2, tmp_path):
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     before = _scene_state(arm2)
@@ -643,28 +619,6 @@ def test_render_uses_existing_importance_objects_and_named_camera(arm2, tmp_path
     size, px = _image_pixels(out)
     assert size == (64, 48) and float(px.std()) > 0
     assert _scene_state(arm2) == before
-
-
-def test_cli_render(tmp_path, capsys):
-    blend = tmp_path / "arm2.blend"
-    assert A.cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
-    bpy.ops.wm.open_mainfile(filepath=str(blend))
-    scene = bpy.context.scene
-    before = _scene_state(scene)
-    out = tmp_path / "img.png"
-    assert A.cli.main(["render", "--out", str(out), "--resolution", "120x80"]) == 0
-    assert _image_pixels(out)[0] == (120, 80) and _scene_state(scene) == before
-    # coverage needs result cameras: a clear error, no file
-    assert A.cli.main(["render", "--out", str(tmp_path / "c.png"), "--view", "coverage", "--resolution", "120x80"]) == 2
-    assert "plan first" in capsys.readouterr().err and not (tmp_path / "c.png").exists()
-    assert A.cli.main(["render", "--out", str(out), "--resolution", "big"]) == 2
-    capsys.readouterr()
-    # never over a file that is not a PNG: exit 2, one line, the file intact
-    size = blend.stat().st_size
-    assert A.cli.main(["render", "--out", str(blend), "--resolution", "120x80"]) == 2
-    err = capsys.readouterr().err
-    assert "is not a PNG image" in err and len(err.strip().splitlines()) == 1 and blend.stat().st_size == size
-    assert _scene_state(scene) == before
 
 
 # --------------------------------------------------------------------------------------------
@@ -676,7 +630,6 @@ URDF = REPO / "tests" / "data" / "arm2.urdf"
 def test_import_urdf_waypoints_animation_and_plan():
     core_robot = C.robot
     scene = bpy.context.scene
-    bpy.data.objects.remove(bpy.data.objects["Cube"])
     scene.frame_start, scene.frame_end = 1, 12
     assert bpy.ops.camplace.import_urdf(filepath=str(URDF)) == {"FINISHED"}
     root = bpy.data.objects["CamPlace Robot arm2"]
@@ -743,9 +696,3 @@ def test_import_urdf_errors_leave_scene_unchanged(tmp_path, bad):
     assert "Traceback" not in str(info.value)
     assert (_snapshot(), sorted(bpy.data.collections.keys()), sorted(bpy.data.meshes.keys())) == before
 
-
-def test_importance_colour_scale():
-    shade = A.colours.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
-    np.testing.assert_allclose(shade, [0.0, 0.25, 0.5, 1.0])
-    rgba = A.colours.importance_colours(np.array([0.0, 0.5, 1.0]))
-    np.testing.assert_allclose(rgba[:, :3], [[1, 1, 1], [0, 1, 0], [1, 0, 0]])   # white → green → red

@@ -1,0 +1,390 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A designer's session in the real Blender GUI, driven by key presses (xdotool) — run inside the
+chroot by scripts/designer_sequence.sh (its DISPLAY an Xvfb screen), with the chroot's python3.
+
+    python3 scripts/designer_sequence.py OUT_DIR CELL.toml [--only-crash] [--observe]
+
+Starts ``blender OUT_DIR/designer.blend`` (the factory scene, saved) with
+scripts/designer_blender.py, which answers requests (state, a click on a CamPlace button, an
+outliner selection); everything typed is typed with xdotool with the mouse over the 3D view, as a
+person would.  The sequence:
+
+  1. N (the sidebar), a click on its CamPlace tab, screenshot 01_start.png
+  2. Import Cell (the cell's objects; the untouched factory cube is gone)
+  3. Compute Importance (modal; waited for), screenshot 02_importance.png
+  4. Plan (modal), screenshot 03_plan.png; the user's render settings unchanged
+  5. select the first planned camera, Ctrl+Numpad 0: the scene camera is it, the view looks
+     through it; screenshot 04_look_through.png
+  6. G X 0.25 Return: the camera moves 0.25 m along X; the results are marked stale
+  7. select the planned cameras, Evaluate: an evaluation, the plan list kept
+  8. Plan again: new cameras; the scene camera is the new first camera; screenshot 05_replan.png
+  9. Ctrl+Z: the first plan's cameras are back (the moved one where it was moved to), the
+     evaluation too, the scene camera is a live object; Ctrl+Z again: the evaluation is gone, the
+     moved camera still moved; screenshot 06_undo2.png
+ 10. Render (coverage and importance, into OUT_DIR): two images that differ; the .blend unchanged
+ 11. Ctrl+S, then File ▸ Open of the same file: the objects after the second undo are back
+
+``--only-crash`` stops after step 9 (the reproduction of the segfault of issue 10); ``--observe``
+reports a failed check and goes on (only a dead Blender stops it), to see how far a build gets.  Every step's
+state goes to OUT_DIR/steps.json; a failed check or a dead Blender exits 1 with one line naming
+the step (a segfault shows as Blender's exit status -11 / 139).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+WIDTH, HEIGHT = 1600, 1000
+OP_TIMEOUT_S = 240.0
+
+
+class Failed(Exception):
+    pass
+
+
+class Session:
+    def __init__(self, out, blend):
+        self.out = out
+        self.rpc = os.path.join(out, "rpc")
+        shutil.rmtree(self.rpc, ignore_errors=True)
+        os.makedirs(self.rpc)
+        self.n = 0
+        self.log = open(os.path.join(out, "gui.log"), "w")
+        self.proc = subprocess.Popen(
+            ["blender", blend, "--window-geometry", "0", "0", str(WIDTH), str(HEIGHT),
+             "--python", os.path.join(HERE, "designer_blender.py"), "--", self.rpc],
+            stdout=self.log, stderr=subprocess.STDOUT)
+        self.steps = []
+        deadline = time.monotonic() + 120
+        while not os.path.exists(os.path.join(self.rpc, "ready")):
+            self._alive("start")
+            if time.monotonic() > deadline:
+                raise Failed("Blender's GUI did not get ready in 120 s")
+            time.sleep(0.2)
+        self.geometry = self.ask("geometry")
+
+    def _alive(self, what):
+        rc = self.proc.poll()
+        if rc is not None:
+            raise Failed(f"Blender died during '{what}' with exit status {rc}"
+                         + (" (segmentation fault)" if rc in (-11, 139) else ""))
+
+    def ask(self, do, timeout=60.0, **kw):
+        req = dict(kw, do=do)
+        path = os.path.join(self.rpc, f"req_{self.n:03d}.json")
+        res = os.path.join(self.rpc, f"res_{self.n:03d}.json")
+        with open(path + ".tmp", "w") as fh:
+            json.dump(req, fh)
+        os.replace(path + ".tmp", path)
+        self.n += 1
+        deadline = time.monotonic() + timeout
+        while not os.path.exists(res):
+            self._alive(do)
+            if time.monotonic() > deadline:
+                raise Failed(f"no answer to {req} in {timeout:.0f} s")
+            time.sleep(0.05)
+        with open(res) as fh:
+            answer = json.load(fh)
+        if not answer["ok"]:
+            raise Failed(f"{req}: {answer['error']}")
+        return answer["result"]
+
+    def state(self):
+        return self.ask("state")
+
+    # ---- a person's hands ----
+    def _xdo(self, *args):
+        subprocess.run(["xdotool", *args], check=True)
+
+    def mouse_to(self, where):
+        r = self.geometry[where]
+        # Blender's regions count from the window's bottom-left; X from the top-left
+        x = r["x"] + r["width"] // 2
+        y = self.geometry["window"]["height"] - (r["y"] + r["height"] // 2)
+        self._xdo("mousemove", str(x), str(y))
+        time.sleep(0.2)
+
+    def keys(self, *keys, where="view", pause=0.4):
+        self.mouse_to(where)
+        for k in keys:
+            self._xdo("key", "--clearmodifiers", k)
+            time.sleep(pause)
+        self._alive("keys " + " ".join(keys))
+
+    def type(self, text, where="view"):
+        self.mouse_to(where)
+        self._xdo("type", "--delay", "80", text)
+        time.sleep(0.4)
+
+    def screenshot(self, name):
+        path = os.path.join(self.out, name)
+        subprocess.run(f"xwd -root -silent | convert xwd:- {path}", shell=True, check=True)
+        return path
+
+    def click(self, op, wait=True, exec_=False, **props):
+        """A CamPlace button; with ``wait`` until its modal run (if any) has finished."""
+        at = BUTTONS.get(op)
+        if at and not exec_ and not props:
+            self._xdo("mousemove", str(at[0]), str(at[1]))
+            time.sleep(0.4)   # hovered first, as a hand would; a move-and-click at once may miss
+            self._xdo("click", "1")
+            time.sleep(0.5)
+            returned = ["CLICKED"]
+        else:
+            returned = self.ask("click", op=op, props=props, exec=exec_)["returned"]
+        if wait:
+            self.wait_idle(op)
+        return returned
+
+    def wait_idle(self, op):
+        deadline = time.monotonic() + OP_TIMEOUT_S
+        opname = op.split(".")[0].upper() + "_OT_" + op.split(".")[1]
+        # a click is an event Blender handles after this request may be answered: first see it run
+        # (a run shorter than this wait is missed and taken as done)
+        started = time.monotonic()
+        while opname not in (self.state()["running"] or ()) and time.monotonic() - started < 3.0:
+            time.sleep(0.1)
+        while True:
+            st = self.state()
+            if st["running"] is None:
+                raise Failed("this Blender has no Window.modal_operators; cannot tell when a run finished")
+            if opname not in st["running"]:
+                time.sleep(0.5)   # the redraw after the result
+                return st
+            if time.monotonic() > deadline:
+                raise Failed(f"{op} still running after {OP_TIMEOUT_S:.0f} s")
+            time.sleep(0.3)
+
+    def record(self, name, st, **extra):
+        self.steps.append({"step": name, **extra, "state": st})
+        with open(os.path.join(self.out, "steps.json"), "w") as fh:
+            json.dump(self.steps, fh, indent=1)
+        print(f"designer: {name}: {extra if extra else ''}", flush=True)
+
+    def quit(self):
+        try:
+            self.ask("quit", timeout=10)
+        except Failed:
+            pass
+        try:
+            return self.proc.wait(30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
+
+
+# CAMPLACE_DESIGNER_BUTTONS='{"camplace.plan": [x, y], ...}': screen positions (read off a
+# screenshot) where those buttons are clicked with the mouse instead of invoked from the driver.
+BUTTONS = json.loads(os.environ.get("CAMPLACE_DESIGNER_BUTTONS", "{}"))
+SOFT = []   # --observe: failed checks are collected here and the sequence goes on
+
+
+def check(cond, step, msg):
+    if not cond:
+        if SOFT and SOFT[0] is None:
+            SOFT.append(f"step '{step}': {msg}")
+            print(f"designer: CHECK FAILED (observed): step '{step}': {msg}", flush=True)
+            return
+        raise Failed(f"step '{step}': {msg}")
+
+
+def role_objects(st, role):
+    return sorted(n for n, o in st["objects"].items() if o["role"] == role)
+
+
+def md5(path):
+    with open(path, "rb") as fh:
+        return hashlib.md5(fh.read()).hexdigest()
+
+
+def images_differ(a, b):
+    """Fraction of pixels that differ between two same-size images (ImageMagick's AE metric)."""
+    res = subprocess.run(["compare", "-metric", "AE", "-fuzz", "2%", a, b, "null:"], capture_output=True, text=True)
+    n = float(res.stderr.split()[0])
+    w, h = (int(v) for v in subprocess.run(["identify", "-format", "%w %h", a], capture_output=True,
+                                           text=True).stdout.split())
+    return n / (w * h)
+
+
+def run(out, cell, only_crash=False):
+    blend = os.path.join(out, "designer.blend")
+    s = Session(out, blend)
+    try:
+        st = s.state()
+        render0 = st["render"]
+        factory = sorted(st["objects"])
+        s.record("start", st, objects=factory)
+
+        # 1. the CamPlace tab, as a person opens it: N shows the sidebar, Ctrl+Tab cycles its tabs
+        if not st["sidebar_shown"]:
+            s.keys("n")
+        s.geometry = s.ask("geometry")
+        ui, win_h = s.geometry["sidebar"], s.geometry["window"]["height"]
+        # the tabs run down the sidebar's right edge; click down the strip until CamPlace is on top
+        for dy in range(20, 400, 15):
+            st = s.state()
+            if st["sidebar_category"] == "CamPlace":
+                break
+            s._xdo("mousemove", str(ui["x"] + ui["width"] - 8), str(win_h - (ui["y"] + ui["height"]) + dy), "click", "1")
+            time.sleep(0.3)
+        st = s.state()
+        check(st["sidebar_category"] == "CamPlace", "sidebar", f"tab is {st['sidebar_category']!r}")
+        time.sleep(1.0)
+        s.screenshot("01_start.png")
+
+        # 2. Import Cell (its file browser answered with the cell)
+        s.click("camplace.import_cell", exec_=True, filepath=cell)
+        st = s.state()
+        s.record("import", st, workspace=role_objects(st, "WORKSPACE"), hazards=len(role_objects(st, "HAZARD")))
+        check(role_objects(st, "WORKSPACE"), "import", "no workspace object")
+        check(role_objects(st, "HAZARD"), "import", "no hazard object")
+        check("Cube" not in st["objects"], "import", "the untouched factory cube is still there")
+
+        # 3. Compute Importance
+        s.click("camplace.compute_importance")
+        st = s.state()
+        s.record("importance", st, importance=len(role_objects(st, "IMPORTANCE")))
+        check(role_objects(st, "IMPORTANCE"), "importance", "no importance objects")
+        time.sleep(1.0)
+        s.screenshot("02_importance.png")
+
+        # 4. Plan
+        s.click("camplace.plan")
+        st = s.state()
+        plan1 = role_objects(st, "RESULT_CAMERA")
+        s.record("plan", st, cameras=plan1, coverage=st["coverage"])
+        check(plan1 and st["result_kind"] == "plan", "plan", f"no planned cameras ({st['result_kind']!r})")
+        check(st["render"] == render0, "plan", f"render settings changed: {render0} -> {st['render']}")
+        s.screenshot("03_plan.png")
+
+        # 5. look through the first planned camera: select it, Ctrl+Numpad 0
+        cam = plan1[0]
+        s.ask("select", names=[cam])
+        s.keys("ctrl+KP_0")
+        st = s.state()
+        s.record("look_through", st, scene_camera=st["scene_camera"], view=st["view_perspective"])
+        check(st["scene_camera"] == cam, "look_through", f"scene camera is {st['scene_camera']!r}, not {cam!r}")
+        check(st["view_perspective"] == "CAMERA", "look_through", f"view is {st['view_perspective']}")
+        s.screenshot("04_look_through.png")
+
+        # 6. move it: G X 0.25 Return
+        before = st["objects"][cam]["location"]
+        s.keys("g", "x")
+        s.type("0.25")
+        s.keys("Return")
+        st = s.state()
+        moved = st["objects"][cam]["location"]
+        s.record("move", st, before=before, after=moved, stale=st.get("stale"))
+        check(abs(moved[0] - before[0] - 0.25) < 1e-4 and abs(moved[1] - before[1]) < 1e-4, "move",
+              f"camera at {moved}, expected {before} + (0.25, 0, 0)")
+        check(st.get("stale"), "move", "the plan is not marked stale after its camera moved")
+
+        # 7. Evaluate the planned cameras
+        s.ask("select", names=plan1)
+        s.click("camplace.evaluate")
+        st = s.state()
+        s.record("evaluate", st, evaluation=st.get("evaluation"), results=st["results"])
+        check([r[0] for r in st["results"]] == plan1, "evaluate", f"plan list replaced: {st['results']}")
+        check(st.get("evaluation") and len(st["evaluation"]) == len(plan1), "evaluate",
+              f"no evaluation of {len(plan1)} cameras: {st.get('evaluation')}")
+        evaluated = st
+
+        # 8. re-plan
+        if "--undo-while-running" in sys.argv:   # Ctrl+Z while the re-plan still runs
+            s.click("camplace.plan", wait=False)
+            s.keys("ctrl+z", pause=0.2)
+            s.keys("ctrl+z", pause=0.2)
+            s.wait_idle("camplace.plan")
+            st = s.state()
+            s.record("undo_while_running", st, cameras=role_objects(st, "RESULT_CAMERA"), kind=st["result_kind"])
+        s.click("camplace.plan")
+        st = s.state()
+        plan2 = role_objects(st, "RESULT_CAMERA")
+        s.record("replan", st, cameras=plan2, scene_camera=st["scene_camera"], view=st["view_perspective"])
+        check(plan2, "replan", "no cameras after re-planning")
+        check(st["scene_camera"] in st["objects"], "replan", f"scene camera {st['scene_camera']!r} is no object")
+        check(st["scene_camera"] == plan2[0], "replan", f"scene camera {st['scene_camera']!r}, expected the new {plan2[0]!r}")
+        s.screenshot("05_replan.png")
+
+        # 9. undo twice
+        s.keys("ctrl+z", pause=1.5)
+        st = s.state()
+        s.record("undo1", st, cameras=role_objects(st, "RESULT_CAMERA"), scene_camera=st["scene_camera"])
+        check(role_objects(st, "RESULT_CAMERA") == plan1, "undo1",
+              f"cameras {role_objects(st, 'RESULT_CAMERA')}, expected the first plan's {plan1}")
+        check(st["objects"][cam]["location"] == moved, "undo1", f"{cam} at {st['objects'][cam]['location']}, not {moved}")
+        check(st.get("evaluation") == evaluated.get("evaluation"), "undo1", "the evaluation is not back")
+        check(st["scene_camera"] in (None, *st["objects"]), "undo1", f"dangling scene camera {st['scene_camera']!r}")
+        s.keys("ctrl+z", pause=1.5)
+        st = s.state()
+        s.record("undo2", st, cameras=role_objects(st, "RESULT_CAMERA"), evaluation=st.get("evaluation"))
+        check(role_objects(st, "RESULT_CAMERA") == plan1, "undo2", f"cameras {role_objects(st, 'RESULT_CAMERA')}")
+        check(not st.get("evaluation"), "undo2", f"the evaluation is still there: {st.get('evaluation')}")
+        check(st["objects"][cam]["location"] == moved, "undo2", "the move was undone too")
+        s.keys("Home")   # and the viewport still draws
+        s.screenshot("06_undo2.png")
+        after_undo = st
+        if only_crash:
+            return s.steps
+
+        # 10. render both views; the .blend must stay what it is
+        s.keys("ctrl+s", pause=1.5)
+        saved = md5(blend)
+        images = {}
+        for view in ("importance", "coverage"):
+            path = os.path.join(out, f"render_{view}.png")
+            if os.path.exists(path):
+                os.remove(path)
+            s.click("camplace.render", exec_=False, view=view, filepath=path)
+            check(os.path.exists(path), "render", f"no image {path}")
+            images[view] = path
+        check(md5(blend) == saved, "render", "the .blend changed on Render")
+        diff = images_differ(images["importance"], images["coverage"])
+        st = s.state()
+        s.record("render", st, images=images, differing_pixels=diff)
+        check(diff > 0.001, "render", f"the importance and coverage images differ in only {100 * diff:.3f} % of pixels")
+
+        # 11. save and reopen
+        s.keys("ctrl+s", pause=1.5)
+        s.click("wm.open_mainfile", exec_=True, filepath=blend)
+        time.sleep(1.0)
+        st = s.state()
+        s.record("reopen", st, cameras=role_objects(st, "RESULT_CAMERA"))
+        check(sorted(st["objects"]) == sorted(after_undo["objects"]), "reopen",
+              f"objects {sorted(set(st['objects']) ^ set(after_undo['objects']))} differ from before saving")
+        check(st["objects"][cam]["location"] == moved, "reopen", "the moved camera is not where it was saved")
+        return s.steps
+    except Failed:
+        if s.proc.poll() is None:
+            s.screenshot("failed.png")
+        raise
+    finally:
+        rc = s.quit()
+        print(f"designer: Blender exited with {rc}", flush=True)
+
+
+def main(argv):
+    out, cell = argv[1], argv[2]
+    if "--observe" in argv:
+        SOFT.append(None)
+    try:
+        run(out, cell, only_crash="--only-crash" in argv)
+    except Failed as exc:
+        print(f"designer: FAIL: {exc}", flush=True)
+        return 1
+    if SOFT[1:]:
+        print(f"designer: FAIL: {len(SOFT) - 1} check(s) failed (observed above)", flush=True)
+        return 1
+    print("designer: OK", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
