@@ -9,8 +9,10 @@ Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 inter
   the scene and saves it (a plan without cameras keeps the earlier ones and says why).
 - ``evaluate --cameras FILE [--out DIR]``: coverage of a plan.json or JSON list of poses.
 - ``import-cell CELL.toml --save FILE.blend``: the cell as a ready Blender scene.
-- ``render --out IMAGE.png [--view importance|coverage] [--resolution 960x540] [--camera NAME]``:
-  a presentation image (``render.render_image``); the .blend is not changed.
+- ``render --out IMAGE.png [--view auto|importance|coverage] [--resolution 1280x720] [--camera NAME]
+  [--engine auto|workbench|cycles] [--animation] [--replace]``: a presentation image
+  (``render.render_image``) or, with ``--animation``, an MP4 of the cycle (``render.render_animation``;
+  PNG frames when Blender has no FFmpeg); the .blend is not changed.
 """
 
 from __future__ import annotations
@@ -49,11 +51,24 @@ def _parser():
     p = sub.add_parser("import-cell", help="build a Blender scene from a cell.toml")
     p.add_argument("cell")
     p.add_argument("--save", required=True)
-    p = sub.add_parser("render", help="render a presentation image of the loaded .blend")
-    p.add_argument("--out", required=True, help="PNG file")
-    p.add_argument("--view", choices=("importance", "coverage"), default="importance")
-    p.add_argument("--resolution", default="960x540", help="WIDTHxHEIGHT (default 960x540)")
-    p.add_argument("--camera", help="render from this camera object (default: frame the workspace)")
+    p = sub.add_parser("render", help="render a presentation image (or the cycle's animation) of the loaded .blend",
+                       description="An image a customer understands: the cell and robot solid, each planned camera "
+                                   "(\"CamPlace Results\") with its coloured view frustum and label, the voxels that "
+                                   "matter at the current frame's step, a title with the coverage, and a legend.")
+    p.add_argument("--out", required=True, help="the image (.png), or the animation (.mp4) with --animation; an "
+                   "existing file is replaced only if CamPlace made it (or with --replace, if it is an image)")
+    p.add_argument("--view", choices=render.VIEWS, default="auto",
+                   help="what the voxels show — importance: the importance map of the step (yellow = low → crimson "
+                        "= the peak; bigger, more opaque cubes matter more); coverage: green = seen by at least one "
+                        "result camera, red = seen by none, with the coverage over the cycle, at the step and per "
+                        "camera; auto (default): coverage when the scene has result cameras, else importance")
+    p.add_argument("--resolution", help="WIDTHxHEIGHT (default 1280x720, 640x360 for --animation)")
+    p.add_argument("--camera", help="render from this camera object (default: a view framing the whole cell)")
+    p.add_argument("--engine", choices=render.ENGINES, default="auto",
+                   help="auto (default): Workbench, or Cycles on the CPU where headless Blender has no EGL "
+                        "(a server needs Mesa's EGL: Debian/Ubuntu packages libegl1 libegl-mesa0)")
+    p.add_argument("--animation", action="store_true", help="render every step of the cycle into an MP4")
+    p.add_argument("--replace", action="store_true", help="allow replacing an existing image CamPlace did not make")
     return ap
 
 
@@ -116,10 +131,17 @@ def cmd_import_cell(args, context):
 
 
 def cmd_render(args, context):
-    size = render.parse_resolution(args.resolution)
+    size = render.parse_resolution(args.resolution or ("640x360" if args.animation else "1280x720"))
     _loaded_cell(context)   # clear errors for a missing file / workspace
-    out = render.render_image(context, args.out, args.view, size, args.camera)
-    print(f"camplace: {args.view} image written to {out}")
+    if args.animation:
+        out, kind, engine, note = render.render_animation(context, args.out, args.view, size, args.camera,
+                                                          args.engine, args.replace)
+    else:
+        (out, engine, note), kind = render.render_image(context, args.out, args.view, size, args.camera,
+                                                        args.engine, args.replace), "image"
+    if note:
+        print(f"camplace: note: {note}", file=sys.stderr)
+    print(f"camplace: {kind} written to {out} ({engine.replace('BLENDER_', '').lower()})")
     return 0
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 
 import math
-import warnings
 
 import numpy as np
 
@@ -22,7 +21,7 @@ from ..core.cellfile import load_cell
 from ..core.errors import CellError
 from ..core.occupancy import rigid_fit
 from . import voxels
-from .colours import importance_colours
+from .colours import camera_colour
 from .extract import role as role_of
 from .props import set_role
 
@@ -58,6 +57,7 @@ def box_object(scene, name: str, role: str, lo, hi, collection=None, display="WI
     set_role(obj, role)
     obj["camplace_name"] = name
     obj.display_type = display
+    obj.show_name = True   # helpers are labelled in the viewport ("CamPlace Mount front")
     (collection or scene.collection).objects.link(obj)
     return obj
 
@@ -77,6 +77,7 @@ def plane_object(scene, name: str, point, normal, l_max=None, size=1.0, collecti
         obj.camplace.l_max = float(l_max)
     obj.display_type = "WIRE"
     obj.show_axis = True   # the +Z arrow is the normal
+    obj.show_name = True
     (collection or scene.collection).objects.link(obj)
     return obj
 
@@ -212,8 +213,62 @@ def _clear_own(collection_name: str, role: str, datablocks) -> None:
 
 
 def clear_results(scene):
-    """Remove CamPlace's own result cameras (never user objects in the collection)."""
+    """Remove CamPlace's own result cameras and their frustums (never user objects in the collection)."""
+    coll = bpy.data.collections.get(RESULTS)
+    # the cameras first: the loop removes their frustums, which are in this collection too
+    cams = [o for o in coll.objects if role_of(o) == RESULT_ROLE] if coll is not None else []
+    for cam in cams:
+        for child in list(cam.children):
+            if child.get("camplace_frustum"):
+                mesh = child.data
+                bpy.data.objects.remove(child, do_unlink=True)
+                if mesh is not None and mesh.users == 0:
+                    bpy.data.meshes.remove(mesh)
     _clear_own(RESULTS, RESULT_ROLE, bpy.data.cameras)
+
+
+def frustum_depth(cam_location, workspace_lo, workspace_hi, near, far):
+    """How deep (m) a camera's drawn frustum reaches: to the far limit, or to the workspace's
+    farthest corner when that is nearer (the range beyond it holds nothing to see)."""
+    lo, hi = np.asarray(workspace_lo, float), np.asarray(workspace_hi, float)
+    corners = np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    reach = float(np.linalg.norm(corners - np.asarray(tuple(cam_location), float), axis=1).max())
+    return max(min(far, reach), near * 1.5)
+
+
+def frustum_vertices(hfov_deg, vfov_deg, near, depth):
+    """8 vertices (camera frame: looking along -Z, +Y up) of the view frustum from ``near`` to ``depth``."""
+    tx, ty = math.tan(math.radians(hfov_deg) / 2), math.tan(math.radians(vfov_deg) / 2)
+    return [(sx * tx * d, sy * ty * d, -d) for d in (near, depth) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+
+FRUSTUM_FACES = [(0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7), (4, 5, 6, 7)]
+
+
+def _camera_material(i: int):
+    """The see-through colour of the i-th planned camera's frustum (made once per file)."""
+    name = f"CamPlace Camera {i + 1}"
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    mat.diffuse_color = (*camera_colour(i), 0.18)
+    return mat
+
+
+def _frustum_object(cam, i, model, lo, hi, coll):
+    """A child of camera ``cam``: its view frustum from the model's near limit to its far limit
+    (or the workspace's far corner), see-through in the camera's colour; moves with the camera."""
+    depth = frustum_depth(cam.location, lo, hi, model.near, model.far)
+    mesh = bpy.data.meshes.new(f"{cam.name} Frustum")
+    mesh.from_pydata(frustum_vertices(model.hfov_deg, model.vfov_deg, model.near, depth), [], FRUSTUM_FACES)
+    mesh.update()
+    mesh.materials.append(_camera_material(i))
+    obj = bpy.data.objects.new(f"{cam.name} Frustum", mesh)
+    obj["camplace_frustum"] = True
+    obj.parent = cam
+    obj.hide_select = True
+    obj.show_wire = True
+    obj.color = (*camera_colour(i), 1.0)
+    coll.objects.link(obj)
+    return obj
 
 
 def no_camera_reason(plan) -> str:
@@ -253,12 +308,18 @@ def write_plan(scene, cell, plan):
         obj.location = tuple(c.pose.position)
         obj.rotation_quaternion = Quaternion(c.pose.quaternion_wxyz())
         set_role(obj, RESULT_ROLE)
+        # Coloured, labelled and small (the default 1 m frame looked like the helper boxes).
+        i = len(objs)
+        obj.color = (*camera_colour(i), 1.0)
+        obj.show_name = True
+        data.display_size = 0.2
         obj["camplace_gain"] = float(c.gain)
         obj["camplace_coverage"] = float(c.coverage)
         obj["camplace_camera_model"] = model.name
         obj["camplace_fov_deg"] = [float(model.hfov_deg), float(model.vfov_deg)]
         obj["camplace_resolution"] = [int(model.width), int(model.height)]
         coll.objects.link(obj)
+        _frustum_object(obj, i, model, cell.grid.origin, cell.grid.max_corner, coll)
         objs.append(obj)
     write_results(scene, plan, [o.name for o in objs], "plan")
     return objs
@@ -283,42 +344,6 @@ IMPORTANCE_ROLE = voxels.IMPORTANCE_ROLE
 
 def clear_importance():
     _clear_own(IMPORTANCE, IMPORTANCE_ROLE, bpy.data.meshes)
-
-
-def _voxel_cubes(name, centres, size, values):
-    """One mesh of axis-aligned cubes (edge ``size`` m) at ``centres`` with a colour attribute."""
-    n = len(centres)
-    corners = np.array([(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * (size / 2)
-    verts = (centres[:, None, :] + corners[None]).reshape(-1, 3)
-    quads = np.array([(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)])
-    faces = (quads[None] + 8 * np.arange(n)[:, None, None]).reshape(-1, 4)
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(verts))
-    mesh.vertices.foreach_set("co", verts.astype(np.float32).ravel())
-    mesh.loops.add(faces.size)
-    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
-    mesh.polygons.add(len(faces))
-    mesh.polygons.foreach_set("loop_start", (4 * np.arange(len(faces))).astype(np.int32))
-    mesh.update()
-    attr = mesh.color_attributes.new("importance", "FLOAT_COLOR", "POINT")
-    attr.data.foreach_set("color", np.repeat(importance_colours(values), 8, axis=0).astype(np.float32).ravel())
-    mesh.color_attributes.active_color = attr
-    return mesh
-
-
-def _importance_material():
-    mat = bpy.data.materials.get(IMPORTANCE)
-    if mat is None:
-        mat = bpy.data.materials.new(IMPORTANCE)
-        with warnings.catch_warnings():   # deprecated in Blender 5 (always on there), needed before
-            warnings.simplefilter("ignore", DeprecationWarning)
-            mat.use_nodes = True
-        nodes = mat.node_tree.nodes
-        bsdf = next(n for n in nodes if n.type == "BSDF_PRINCIPLED")
-        attr = nodes.new("ShaderNodeAttribute")
-        attr.attribute_name = "importance"
-        mat.node_tree.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
-    return mat
 
 
 def write_importance(scene, cell, imp, frames):

@@ -1,0 +1,211 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Drawing a presentation image's title, figures and legend onto a render (numpy only, no bpy).
+
+Blender 4.2/4.3 cannot draw text into an image (``blf.bind_imbuf`` came later) and its compositor
+has no text node, so the render is finished here: composited over a background, then text from
+a bitmap font (``font_atlas.npz``: DejaVu Sans at a few sizes, made by scripts/make_font_atlas.py)
+and colour swatches are blended in, and the PNG is written with a ``Software: CamPlace`` text
+chunk — the mark by which :func:`is_camplace_png` recognises an image CamPlace made (the only kind
+of existing file a render may replace without asking).
+
+Images are float arrays (rows, columns, 3) in display (sRGB) values 0..1, top row first;
+positions are pixels from the top-left corner.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import struct
+import zlib
+
+import numpy as np
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MARK_KEY, MARK_VALUE = b"Software", b"CamPlace"
+_ATLAS = os.path.join(os.path.dirname(__file__), "font_atlas.npz")
+
+
+@functools.lru_cache(maxsize=1)
+def _atlas():
+    with np.load(_ATLAS) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _font(size: float, bold: bool):
+    a = _atlas()
+    sizes = a["sizes"]
+    s = int(sizes[np.argmin(np.abs(sizes - size))])
+    key = f"{'b' if bold else 'r'}{s}"
+    index = {c: i for i, c in enumerate(a["chars"].tolist())}
+    return a[f"alpha_{key}"], a[f"advance_{key}"], int(a[f"cell_{key}"]), int(a[f"base_{key}"]), int(a["pad"]), index
+
+
+def text_width(text: str, size: float = 15, bold: bool = False) -> int:
+    """Width in pixels of ``text`` drawn at ``size``."""
+    _, adv, _, _, _, index = _font(size, bold)
+    return int(round(sum(adv[index.get(ch, index["?"])] for ch in text)))
+
+
+def line_height(size: float = 15, bold: bool = False) -> int:
+    return _font(size, bold)[0].shape[0]
+
+
+def draw_text(img, x, y, text, size=15, colour=(1.0, 1.0, 1.0), bold=False):
+    """Blend ``text`` into ``img`` with its top-left corner at (x, y); returns the pen's end x."""
+    alpha, adv, cell, _, pad, index = _font(size, bold)
+    h = alpha.shape[0]
+    colour = np.asarray(colour, float)[:3]
+    pen = float(x)
+    rows, cols = img.shape[:2]
+    for ch in text:
+        i = index.get(ch, index["?"])
+        gx = int(round(pen)) - pad
+        glyph = alpha[:, i * cell:(i + 1) * cell].astype(np.float32) / 255.0
+        y0, y1, x0, x1 = int(y), int(y) + h, gx, gx + cell
+        cy0, cy1, cx0, cx1 = max(y0, 0), min(y1, rows), max(x0, 0), min(x1, cols)
+        if cy1 > cy0 and cx1 > cx0:
+            a = glyph[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0, None]
+            region = img[cy0:cy1, cx0:cx1]
+            region[...] = region * (1 - a) + colour * a
+        pen += adv[i]
+    return int(round(pen))
+
+
+def fill_rect(img, x0, y0, x1, y1, colour, alpha=1.0):
+    """Blend a rectangle [x0, x1) × [y0, y1) of ``colour`` with opacity ``alpha``."""
+    rows, cols = img.shape[:2]
+    x0, x1 = max(int(x0), 0), min(int(x1), cols)
+    y0, y1 = max(int(y0), 0), min(int(y1), rows)
+    if x1 > x0 and y1 > y0:
+        region = img[y0:y1, x0:x1]
+        region[...] = region * (1 - alpha) + np.asarray(colour, float)[:3] * alpha
+
+
+def background(rows, cols, top=(0.20, 0.23, 0.28), bottom=(0.08, 0.09, 0.11)):
+    """A vertical gradient (dark slate) that grey robots and the colour scales stand out on."""
+    t = np.linspace(0.0, 1.0, rows)[:, None, None]
+    return np.broadcast_to(np.asarray(top) * (1 - t) + np.asarray(bottom) * t, (rows, cols, 3)).copy()
+
+
+def over(rgba, base):
+    """The straight-alpha image ``rgba`` (rows, cols, 4) composited over ``base`` (rows, cols, 3)."""
+    a = rgba[..., 3:4]
+    return rgba[..., :3] * a + base * (1 - a)
+
+
+def srgb(linear):
+    """Display (sRGB) values of linear RGB colours (for swatches matching the render's colours)."""
+    c = np.clip(np.asarray(linear, float), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
+def legend_box(img, x, y, title, rows, size=15, width=None):
+    """A dark, see-through legend panel at (x, y) (top-left): ``title`` and one line per row.
+
+    Each row is (swatch colour in display values or None, text); returns the panel's (x1, y1)."""
+    lh = line_height(size)
+    pad = int(lh * 0.5)
+    w = width or (max([text_width(title, size, True)] + [text_width(t, size) + lh + 6 for _, t in rows]) + 2 * pad)
+    h = pad + lh + 4 + len(rows) * (lh + 2) + pad
+    fill_rect(img, x, y, x + w, y + h, (0.0, 0.0, 0.0), 0.55)
+    draw_text(img, x + pad, y + pad, title, size, (1, 1, 1), bold=True)
+    yy = y + pad + lh + 4
+    for colour, text in rows:
+        tx = x + pad
+        if colour is not None:
+            s = int(lh * 0.62)
+            top = yy + (lh - s) // 2
+            fill_rect(img, tx, top, tx + s, top + s, colour)
+            tx += lh + 2
+        draw_text(img, tx, yy, text, size, (0.93, 0.93, 0.93))
+        yy += lh + 2
+    return x + w, y + h
+
+
+def colour_bar(img, x, y, w, h, colours, labels, size=12):
+    """A vertical colour bar (``colours`` (n, 3) display values, bottom = first) with ``labels``
+    [(position 0..1 from the bottom, text)] to its right."""
+    n = len(colours)
+    for i, c in enumerate(colours):
+        y1 = y + h - int(round(h * i / n))
+        y0 = y + h - int(round(h * (i + 1) / n))
+        fill_rect(img, x, y0, x + w, y1, c)
+    lh = line_height(size)
+    for pos, text in labels:
+        yy = int(y + h * (1 - pos) - lh / 2)
+        fill_rect(img, x + w, yy + lh // 2, x + w + 4, yy + lh // 2 + 1, (1, 1, 1))
+        draw_text(img, x + w + 7, yy, text, size, (0.93, 0.93, 0.93))
+
+
+def label(img, x, y, text, colour, size=13):
+    """A camera label: ``text`` on a box of ``colour`` beside the point (x, y), with a marker there."""
+    lh = line_height(size)
+    w = text_width(text, size, True) + 8
+    fill_rect(img, x - 3, y - 3, x + 4, y + 4, (1, 1, 1))
+    fill_rect(img, x - 2, y - 2, x + 3, y + 3, colour)
+    bx, by = x + 7, y - lh - 4
+    rows, cols = img.shape[:2]
+    bx = min(max(bx, 0), cols - w)
+    by = min(max(by, 0), rows - lh)
+    fill_rect(img, bx, by, bx + w, by + lh, colour, 0.9)
+    fill_rect(img, bx, by + lh - 2, bx + w, by + lh, (1, 1, 1), 0.8)
+    draw_text(img, bx + 4, by, text, size, (1, 1, 1), bold=True)
+
+
+# --------------------------------------------------------------------------------------------
+# PNG files
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+
+def write_png(path, img, description: str = ""):
+    """Write ``img`` (rows, cols, 3) in 0..1 as an 8-bit RGB PNG marked as CamPlace's
+    (``Software: CamPlace`` text chunk; ``description`` goes into a ``Description`` chunk)."""
+    px = np.round(np.clip(img, 0.0, 1.0) * 255).astype(np.uint8)
+    rows, cols = px.shape[:2]
+    raw = np.concatenate([np.zeros((rows, 1), np.uint8), px.reshape(rows, -1)], axis=1).tobytes()
+    parts = [PNG_SIGNATURE, _chunk(b"IHDR", struct.pack(">IIBBBBB", cols, rows, 8, 2, 0, 0, 0)),
+             _chunk(b"tEXt", MARK_KEY + b"\0" + MARK_VALUE)]
+    if description:
+        parts.append(_chunk(b"tEXt", b"Description\0" + description.encode("latin-1", "replace")))
+    parts += [_chunk(b"IDAT", zlib.compress(raw, 6)), _chunk(b"IEND", b"")]
+    tmp = f"{path}.camplace-tmp"
+    with open(tmp, "wb") as fh:
+        fh.write(b"".join(parts))
+    os.replace(tmp, path)
+
+
+def is_camplace_png(path) -> bool:
+    """True when ``path`` is a PNG that CamPlace wrote (its ``Software: CamPlace`` chunk comes
+    before the image data)."""
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(8) != PNG_SIGNATURE:
+                return False
+            while True:
+                head = fh.read(8)
+                if len(head) < 8:
+                    return False
+                length, kind = struct.unpack(">I4s", head)
+                if kind in (b"IDAT", b"IEND") or length > 1 << 20:
+                    return False
+                data = fh.read(length)
+                fh.read(4)
+                if kind == b"tEXt" and data == MARK_KEY + b"\0" + MARK_VALUE:
+                    return True
+    except OSError:
+        return False
+
+
+def is_image_file(path) -> bool:
+    """True when ``path`` starts like a PNG, JPEG, GIF or MP4/MOV file (what a render may replace
+    once the user agreed)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+    except OSError:
+        return False
+    return (head.startswith(PNG_SIGNATURE) or head.startswith(b"\xff\xd8\xff") or head[:6] in (b"GIF87a", b"GIF89a")
+            or head[4:8] == b"ftyp")

@@ -1,0 +1,332 @@
+"""Presentation images and animations (camplace_addon/render.py, present.py) on the arm2 cell.
+
+Renders are small (≤ 240 × 160) so the file runs in well under a minute.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bpy
+
+from .helpers import Installed
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "tests" / "data" / "arm2_cell.toml"
+A = Installed("camplace_addon")
+C = Installed("core")
+SIZE = (320, 240)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def addon(installed_extension):
+    return installed_extension
+
+
+@pytest.fixture
+def arm2():
+    A.compute.clear_cache()
+    bpy.data.objects.remove(bpy.data.objects["Cube"])   # the factory cube would hide the cell
+    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
+    return bpy.context.scene
+
+
+@pytest.fixture
+def planned(arm2):
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    arm2.frame_set(4)
+    return arm2
+
+
+def _results():
+    coll = bpy.data.collections.get(A.scene_build.RESULTS)
+    return [] if coll is None else sorted((o for o in coll.objects if o.type == "CAMERA"), key=lambda o: o.name)
+
+
+def _scene_state(scene):
+    r = scene.render
+    sh = scene.display.shading
+    return (sorted(o.name for o in bpy.data.objects), sorted(bpy.data.meshes.keys()), sorted(bpy.data.cameras.keys()),
+            sorted(bpy.data.materials.keys()), scene.camera.name if scene.camera else None,
+            (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y),
+            r.engine, r.filepath, r.image_settings.file_format, r.film_transparent, scene.frame_current,
+            (sh.light, sh.color_type), sorted(o.name for o in scene.objects if o.hide_render),
+            sorted((o.name, tuple(round(c, 6) for c in o.color)) for o in scene.objects))
+
+
+def _pixels(path):
+    img = bpy.data.images.load(str(path))
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, np.float32)
+        img.pixels.foreach_get(px)
+    finally:
+        bpy.data.images.remove(img)
+    return (w, h), px.reshape(h, w, 4)[::-1, :, :3]   # top row first
+
+
+def _green_red(px):
+    """Counts of clearly green and clearly red pixels of the rendered cell, i.e. below the title
+    bar and left of the legend (whose swatches show both colours)."""
+    h, w = px.shape[:2]
+    rgb = px[int(0.16 * h):, :int(0.69 * w) if w >= 600 else w].reshape(-1, 3)
+    # Shaded faces are darker: judge by which channel dominates. Orange (a camera's label) is not red.
+    r, g, b = rgb.T
+    green = (g > 0.25) & (g > 1.3 * r) & (g > 1.15 * b)
+    red = (r > 0.25) & (r > 1.8 * g) & (r > 1.8 * b)
+    return int(green.sum()), int(red.sum())
+
+
+def _render(path, view, **kw):
+    return bpy.ops.camplace.render(filepath=str(path), view=view, width=SIZE[0], height=SIZE[1], **kw)
+
+
+def _step_coverage(scene, cams):
+    poses, names = A.ops.camera_poses(cams)
+    step = A.render._step_of_frame(scene)
+    _, seen = A.compute.coverage_voxels(A.extract.extract_workcell(bpy.context), poses, names, step)
+    return int(seen.sum()), int((~seen).sum())
+
+
+# --------------------------------------------------------------------------------------------
+# what the images show
+
+@pytest.mark.parametrize("view", ["importance", "coverage"])
+def test_render_after_plan_leaves_the_scene_as_it_was(planned, tmp_path, view):
+    before = _scene_state(planned)
+    out = tmp_path / f"{view}.png"
+    assert _render(out, view) == {"FINISHED"}
+    size, px = _pixels(out)
+    assert size == SIZE and float(px.std()) > 0.05
+    assert A.present.is_camplace_png(out)
+    if view == "coverage":
+        # The plan sees every voxel that matters at this step: green voxels, none red.
+        seen, unseen = _step_coverage(planned, _results())
+        assert seen > 0 and unseen == 0
+        green, red = _green_red(px)
+        assert green > 50 and red == 0, (green, red)
+    assert _scene_state(planned) == before
+
+
+def test_render_coverage_shows_unseen_voxels_red(planned, tmp_path):
+    """The converse of "none red" (so that check can fail): one result camera looking up at the
+    empty sky sees nothing, and the voxels are drawn red."""
+    for cam in _results()[1:]:
+        bpy.data.objects.remove(cam)
+    cam = _results()[0]
+    cam.rotation_mode = "QUATERNION"
+    cam.rotation_quaternion = (0.0, 1.0, 0.0, 0.0)   # its -Z view axis now points up
+    bpy.context.view_layer.update()
+    seen, unseen = _step_coverage(planned, _results())
+    assert seen == 0 and unseen > 0
+    out = tmp_path / "none.png"
+    assert _render(out, "coverage") == {"FINISHED"}
+    green, red = _green_red(_pixels(out)[1])
+    assert red > 50 and green < red / 10, (green, red)
+
+
+def _robot_box(scene, cams, size):
+    """Pixel box (x0, y0, x1, y1) of the hazards' vertices as the default framing camera sees them."""
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    r = scene.render
+    saved = (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y)
+    r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y = *size, 100, 1.0, 1.0
+    cam = A.render.framing_camera(scene, *A.render._framing_bounds(scene, cams), size[0] / size[1])
+    try:
+        pts = []
+        for obj in scene.objects:
+            if obj.camplace.role == "HAZARD":
+                for v in obj.data.vertices:
+                    p = world_to_camera_view(scene, cam, obj.matrix_world @ Vector(v.co))
+                    pts.append((p.x * size[0], (1 - p.y) * size[1]))
+    finally:
+        data = cam.data
+        bpy.data.objects.remove(cam)
+        bpy.data.cameras.remove(data)
+        r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y = saved
+    pts = np.array(pts)
+    x0, y0 = np.floor(pts.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(pts.max(axis=0)).astype(int)
+    return max(x0, 0), max(y0, 0), min(x1, size[0]), min(y1, size[1])
+
+
+@pytest.mark.parametrize("view", ["coverage", "importance"])
+def test_the_robot_is_visible(planned, tmp_path, view):
+    """Rendered with and without the robot, the pixels where the robot projects differ clearly —
+    a render whose voxels (or anything else) hid the robot would fail here."""
+    size = (320, 240)
+    box = _robot_box(planned, _results(), size)
+    assert box[2] - box[0] > 10 and box[3] - box[1] > 10, box
+    with_robot, without = tmp_path / "with.png", tmp_path / "without.png"
+    assert bpy.ops.camplace.render(filepath=str(with_robot), view=view, width=size[0], height=size[1]) == {"FINISHED"}
+    hazards = [o for o in planned.objects if o.camplace.role == "HAZARD"]
+    for o in hazards:
+        o.hide_render = True
+    try:
+        assert bpy.ops.camplace.render(filepath=str(without), view=view, width=size[0], height=size[1]) == {"FINISHED"}
+    finally:
+        for o in hazards:
+            o.hide_render = False
+    a, b = _pixels(with_robot)[1], _pixels(without)[1]
+    x0, y0, x1, y1 = box
+    region = np.abs(a[y0:y1, x0:x1] - b[y0:y1, x0:x1]).max(axis=2)
+    changed = float((region > 0.08).mean())
+    assert changed > 0.10, f"only {100 * changed:.1f} % of the robot's box changes: the robot is hidden"
+
+
+def test_importance_and_coverage_images_differ(planned, tmp_path):
+    imp, cov = tmp_path / "imp.png", tmp_path / "cov.png"
+    assert _render(imp, "importance") == {"FINISHED"}
+    assert _render(cov, "coverage") == {"FINISHED"}
+    a, b = _pixels(imp)[1], _pixels(cov)[1]
+    differ = float((np.abs(a - b).max(axis=2) > 0.1).mean())
+    assert differ > 0.02, f"only {100 * differ:.2f} % of the pixels differ"
+    # And in what they show: importance has no coverage green, coverage has it.
+    assert _green_red(b)[0] > 5 * max(_green_red(a)[0], 1)
+
+
+def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
+    cams = _results()
+    assert len(cams) >= 2
+    colours = {tuple(round(c, 3) for c in cam.color[:3]) for cam in cams}
+    assert len(colours) == len(cams)
+    model = C.camera.camera_model("d435-depth")
+    for i, cam in enumerate(cams):
+        assert cam.show_name and cam.data.display_size < 0.5
+        frustums = [o for o in cam.children if o.get("camplace_frustum")]
+        assert len(frustums) == 1
+        f = frustums[0]
+        co = np.array([tuple(v.co) for v in f.data.vertices])
+        near, far = -co[:4, 2].mean(), -co[4:, 2].mean()
+        assert near == pytest.approx(model.near, abs=1e-6) and model.near < far <= model.far
+        # The far rectangle spans the model's FOV.
+        assert math.degrees(2 * math.atan(co[4:, 0].max() / far)) == pytest.approx(model.hfov_deg, abs=1e-3)
+        assert math.degrees(2 * math.atan(co[4:, 1].max() / far)) == pytest.approx(model.vfov_deg, abs=1e-3)
+        assert tuple(f.data.materials[0].diffuse_color[:3]) == pytest.approx(tuple(cam.color[:3]), abs=1e-6)
+    helpers = [o for o in planned.objects if o.camplace.role in ("MOUNT_VOLUME", "ACCESS_PLANE")]
+    assert helpers and all(o.show_name for o in helpers)
+    # A re-plan leaves no orphaned frustum behind.
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    frustums = [o for o in bpy.data.objects if o.get("camplace_frustum")]
+    assert len(frustums) == len(_results()) and all(o.parent in _results() for o in frustums)
+
+
+# --------------------------------------------------------------------------------------------
+# output files (issue 10, item 2: Render Image overwrote the .blend)
+
+def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planned, tmp_path):
+    blend = tmp_path / "cell.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert A.render.default_image_path("coverage") == str(tmp_path / "cell_coverage.png")
+    (tmp_path / "cell_coverage.png").write_bytes(b"taken")
+    assert A.render.default_image_path("coverage") == str(tmp_path / "cell_coverage_2.png")
+    op = A.render.CAMPLACE_OT_render
+    assert op.filename_ext == ".png" and op.check_extension
+    size = blend.stat().st_size
+    # Not an image: never written over, not even when replacing is allowed.
+    with pytest.raises(RuntimeError, match="exists and is not an image; refusing to write over it"):
+        _render(tmp_path / "cell_coverage.png", "coverage", replace=True)
+    with pytest.raises(C.errors.CellError, match="is not an image"):
+        A.render.check_output(blend, replace=True)
+    # The .blend's own name gets ".png" added (as the browser's check_extension does).
+    assert _render(blend, "coverage") == {"FINISHED"}
+    assert (tmp_path / "cell.blend.png").is_file()
+    assert blend.stat().st_size == size and (tmp_path / "cell_coverage.png").read_bytes() == b"taken"
+    # A PNG CamPlace did not make: only with the user's consent.
+    foreign = tmp_path / "photo.png"
+    A.present.write_png(str(foreign), np.zeros((4, 4, 3)))
+    foreign.write_bytes(foreign.read_bytes().replace(b"CamPlace", b"SomeTool"))
+    assert not A.present.is_camplace_png(foreign)
+    with pytest.raises(RuntimeError, match="image CamPlace did not make"):
+        _render(foreign, "coverage")
+    assert _render(foreign, "coverage", replace=True) == {"FINISHED"}
+    assert A.present.is_camplace_png(foreign)
+    # CamPlace's own image is replaced without asking; a name without extension gets it.
+    assert _render(foreign, "importance") == {"FINISHED"}
+    assert _render(tmp_path / "pic", "coverage") == {"FINISHED"}
+    assert (tmp_path / "pic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --------------------------------------------------------------------------------------------
+# engines: headless without EGL
+
+def test_choose_engine_without_egl():
+    missing = "libcamplace-no-such-EGL.so.1"
+    assert not A.render.egl_available(missing)
+    engine, note = A.render.choose_engine("auto", background=True, platform="linux", library=missing)
+    assert engine == "CYCLES" and "libegl1 libegl-mesa0" in note and "Cycles on the CPU" in note
+    with pytest.raises(C.errors.CellError, match="--engine workbench: .*libegl1 libegl-mesa0.*--engine cycles"):
+        A.render.choose_engine("workbench", background=True, platform="linux", library=missing)
+    # With a window, or off Linux, Workbench has its context; Cycles is always possible.
+    assert A.render.choose_engine("auto", background=False, platform="linux", library=missing) == ("BLENDER_WORKBENCH", "")
+    assert A.render.choose_engine("auto", background=True, platform="win32", library=missing)[0] == "BLENDER_WORKBENCH"
+    assert A.render.choose_engine("cycles", library=missing) == ("CYCLES", "")
+    with pytest.raises(C.errors.CellError, match="--engine 'eevee'"):
+        A.render.choose_engine("eevee")
+
+
+def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
+    out = tmp_path / "cycles.png"
+    before = _scene_state(planned)
+    path, engine, note = A.render.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
+    assert engine == "CYCLES" and note == ""
+    green, red = _green_red(_pixels(out)[1])
+    assert green > 50 and red == 0
+    assert _scene_state(planned) == before
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+
+def test_cli_render_image_animation_and_help(tmp_path, capsys):
+    blend = tmp_path / "arm2.blend"
+    assert A.cli.main(["import-cell", str(CELL), "--save", str(blend)]) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    scene = bpy.context.scene
+    before = _scene_state(scene)
+    out = tmp_path / "img.png"
+    assert A.cli.main(["render", "--out", str(out), "--resolution", "120x80"]) == 0   # auto: importance, no cameras
+    assert _pixels(out)[0] == (120, 80) and _scene_state(scene) == before
+    assert A.cli.main(["render", "--out", str(tmp_path / "c.png"), "--view", "coverage", "--resolution", "120x80"]) == 2
+    assert "plan first" in capsys.readouterr().err and not (tmp_path / "c.png").exists()
+    assert A.cli.main(["render", "--out", str(out), "--resolution", "big"]) == 2
+    # The animation: an MP4 where Blender has FFmpeg, else a folder of PNG frames (one per step).
+    movie = tmp_path / "cycle.mp4"
+    assert A.cli.main(["render", "--animation", "--out", str(movie), "--resolution", "96x64"]) == 0
+    said = capsys.readouterr().out
+    if bpy.app.build_options.codec_ffmpeg:
+        assert movie.is_file() and movie.read_bytes()[4:8] == b"ftyp" and "mp4 written" in said
+    else:
+        frames = sorted((tmp_path / "cycle_frames").glob("frame_*.png"))
+        assert len(frames) == scene.camplace.steps and "png frames written" in said
+    assert _scene_state(scene) == before
+    # --help describes every view.
+    assert A.cli.main(["render", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for words in ("--view", "importance:", "coverage: green = seen", "auto (default)", "--engine", "libegl1 libegl-mesa0"):
+        assert words in text, words
+
+
+# --------------------------------------------------------------------------------------------
+# the overlay's drawing (numpy only)
+
+def test_text_and_png_marking(tmp_path):
+    P = A.present
+    img = P.background(40, 200)
+    plain = img.copy()
+    end = P.draw_text(img, 4, 4, "Coverage 99.5 %", 15)
+    assert end == 4 + P.text_width("Coverage 99.5 %", 15) and end > 60
+    assert np.abs(img - plain).max() > 0.5   # white glyphs on the dark background
+    assert np.array_equal(img[:, end + 3:], plain[:, end + 3:])   # nothing beyond the text
+    path = tmp_path / "t.png"
+    P.write_png(str(path), img, "test")
+    assert P.is_camplace_png(path) and P.is_image_file(path)
+    size, px = _pixels(path)
+    assert size == (200, 40) and np.abs(px - img).max() < 1 / 255 + 1e-6
+    assert not P.is_camplace_png(REPO / "README.md") and not P.is_image_file(REPO / "README.md")
