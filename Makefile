@@ -34,11 +34,12 @@ include mk/blender.mk
 # The real-Blender comparison runs the core CLI; the UR3 picture needs example-robot-data.
 _blender-real-addon-check docs-images: $(STAMP)
 
-# Core + CLI + UR3 cell (.venv), the add-on in the bpy module (Blender 5.0.1, .venv-bpy), and a
-# real Blender 4.3 binary in a Debian trixie chroot (cached in /var/cache/camplace). The last
-# tier needs root; for anyone else it prints one line saying so and is skipped (CI runs as root).
-# It starts after the other two (also under -j): its sub-make rebuilds the zips tier 1 reads.
-test: test-core test-blender
+# Core + CLI + UR3 cell (.venv), the add-on in the bpy module (Blender 5.0.1, .venv-bpy, and the
+# LTS lines 4.2 and 4.5, .venv-bpy42/.venv-bpy45), and a real Blender 4.3 binary in a Debian
+# trixie chroot (cached in /var/cache/camplace). The last tier needs root; for anyone else it
+# prints one line saying so and is skipped (CI runs as root).
+# It starts after the others (also under -j): its sub-make rebuilds the zips tier 1 reads.
+test: test-core test-blender test-blender-lts
 	@$(MAKE) --no-print-directory test-real-blender
 
 clean: clean-blender

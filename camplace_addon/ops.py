@@ -392,7 +392,9 @@ def untouched_factory_cube(scene):
     obj = scene.objects.get("Cube")
     if obj is None or obj.type != "MESH" or obj.camplace.role != "NONE" or obj.animation_data is not None:
         return None
-    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or obj.keys():
+    # custom properties a user added (Blender < 4.4 also lists registered groups such as ours in keys())
+    custom = [k for k in obj.keys() if k not in obj.bl_rna.properties]
+    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or custom:
         return None
     if any(abs(a - b) > 1e-6 for row_a, row_b in zip(obj.matrix_world, ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0),
                                                                           (0, 0, 0, 1))) for a, b in zip(row_a, row_b)):

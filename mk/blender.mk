@@ -16,7 +16,9 @@
 #   blender-real-check  tier 2: install the linux zip into real Blender, GUI screenshot (out/real_blender/)
 #   blender-real-addon-check  tier 2: the add-on's batch commands and modal plan in real Blender,
 #                       its plan compared with the core CLI's (out/addon_real_check/; needs .venv)
-#   test-real-blender   both tier-2 checks
+#   blender-designer-check  tier 2: a designer's session typed into the real GUI (xdotool, Xvfb):
+#                       no crash, the objects after each Ctrl+Z, the .blend kept (out/designer/)
+#   test-real-blender   the three tier-2 checks
 #   docs-images         the real-Blender pictures of the docs, written to docs/images/ (needs .venv)
 #   clean-blender       remove $(EXT_DIST) (wheels/, the venv and the chroot are caches and kept)
 #
@@ -49,8 +51,8 @@ EXT_LINUX_ZIP = $(EXT_DIST)/$(EXT_ID)-$(EXT_VERSION)-linux_x64.zip
 DOCS_IMAGES_OUT ?= $(CAMPLACE_ROOT)/out/docs_images
 
 .PHONY: blender-wheels bpy-venv extension test-blender blender-chroot blender-real-check \
-        blender-real-addon-check test-real-blender docs-images clean-blender \
-        _blender-real-check _blender-real-addon-check _test-real-blender
+        blender-real-addon-check blender-designer-check test-real-blender docs-images clean-blender \
+        _blender-real-check _blender-real-addon-check _blender-designer-check _test-real-blender
 
 blender-wheels:
 	$(PYTHON) $(CAMPLACE_ROOT)/scripts/fetch_wheels.py
@@ -98,22 +100,24 @@ extension: blender-wheels $(BPY_STAMP)
 test-blender: extension $(BPY_CORE_STAMP)
 	cd $(CAMPLACE_ROOT) && $(BPY_VENV)/bin/python -m pytest tests/blender
 
-# The two LTS lines the manifest's blender_version_min = 4.2 promises, each in its own venv
-# (bpy pulls the numpy it was built with).  They run the add-on tests (test_addon.py: every
+# The two LTS lines the manifest's blender_version_min = 4.2 promises, each in its own venv.
+# numpy is pinned to the 1.26 that Blender 4.2-4.5 ship: bpy 4.2.23 does not pin it, pip then
+# took numpy 2.4, and a fresh Python importing bpy and the bundled wheels died with SIGSEGV.  They run the add-on tests (test_addon.py: every
 # operator, panel and property in the module of that version) and the install of the built zip
 # (test_extension_install.py); the extension build itself is checked once, in test-blender.
 BPY_LTS_TESTS ?= tests/blender/test_addon.py tests/blender/test_extension_install.py tests/blender/test_designer.py
 define BPY_LTS_TIER
 BPY_VENV_$(1)  ?= $$(CAMPLACE_ROOT)/.venv-bpy$(1)
 BPY_STAMP_$(1)  = $$(BPY_VENV_$(1))/.camplace-bpy-venv
-BPY_SPEC_$(1)   = $$(BPY_BASE_PYTHON) bpy==$(2) pytest==$$(BPY_PYTEST_VERSION) core-editable
+BPY_SPEC_$(1)   = $$(BPY_BASE_PYTHON) bpy==$(2) numpy==$$(BPY_NUMPY_VERSION) pytest==$$(BPY_PYTEST_VERSION) core-editable
 ifneq ($$(BPY_SPEC_$(1)),$$(shell cat $$(BPY_STAMP_$(1)) 2>/dev/null))
 .PHONY: $$(BPY_STAMP_$(1))
 endif
 $$(BPY_STAMP_$(1)): $$(CAMPLACE_ROOT)/scripts/wheels.lock.json $$(CAMPLACE_ROOT)/pyproject.toml | blender-wheels
 	rm -rf $$(BPY_VENV_$(1))
 	$$(BPY_BASE_PYTHON) -m venv $$(BPY_VENV_$(1))
-	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check bpy==$(2) pytest==$$(BPY_PYTEST_VERSION)
+	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check bpy==$(2) \
+	    numpy==$$(BPY_NUMPY_VERSION) pytest==$$(BPY_PYTEST_VERSION)
 	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-index \
 	    $$$$($$(PYTHON) $$(CAMPLACE_ROOT)/scripts/fetch_wheels.py --list linux-x64 3.11)
 	$$(BPY_VENV_$(1))/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e $$(CAMPLACE_ROOT)
@@ -123,13 +127,13 @@ $$(BPY_STAMP_$(1)): $$(CAMPLACE_ROOT)/scripts/wheels.lock.json $$(CAMPLACE_ROOT)
 	echo '$$(BPY_SPEC_$(1))' >$$@
 bpy-venv$(1): $$(BPY_STAMP_$(1))
 test-blender$(1): extension $$(BPY_STAMP_$(1))
-	cd $$(CAMPLACE_ROOT) && CAMPLACE_BPY_SERIES=$(3) $$(BPY_VENV_$(1))/bin/python -m pytest $$(BPY_LTS_TESTS)
+	cd $$(CAMPLACE_ROOT) && $$(BPY_VENV_$(1))/bin/python -m pytest $$(BPY_LTS_TESTS)
 .PHONY: bpy-venv$(1) test-blender$(1)
 endef
 BPY42_VERSION ?= 4.2.23
 BPY45_VERSION ?= 4.5.17
-$(eval $(call BPY_LTS_TIER,42,$(BPY42_VERSION),4.2))
-$(eval $(call BPY_LTS_TIER,45,$(BPY45_VERSION),4.5))
+$(eval $(call BPY_LTS_TIER,42,$(BPY42_VERSION)))
+$(eval $(call BPY_LTS_TIER,45,$(BPY45_VERSION)))
 test-blender-lts: test-blender42 test-blender45
 .PHONY: test-blender-lts
 
@@ -150,10 +154,18 @@ blender-real-addon-check:
 	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-addon-check
 
 test-real-blender:
-	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check _blender-designer-check
+
+blender-designer-check:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-designer-check
 
 _blender-real-check: blender-chroot extension
 	$(CAMPLACE_ROOT)/scripts/real_blender_check.sh $(EXT_LINUX_ZIP)
+
+# A designer's session typed into the GUI with xdotool (scripts/designer_sequence.py): import,
+# importance, plan, look through, move, evaluate, re-plan, Ctrl+Z twice, render, save, reopen.
+_blender-designer-check: blender-chroot extension
+	$(CAMPLACE_ROOT)/scripts/designer_sequence.sh $(EXT_LINUX_ZIP)
 
 # Needs the core venv (.venv) for the CLI plan it compares with; the top-level Makefile adds it.
 _blender-real-addon-check: blender-chroot extension

@@ -56,7 +56,7 @@ def blender_ext_cli() -> Path:
 
 
 def _sources() -> list[Path]:
-    files = [REPO / "__init__.py", MANIFEST]
+    files = [REPO / "__init__.py", REPO / "LICENSE", MANIFEST]
     for package in ("camplace_addon", "core"):
         files += [p for p in (REPO / package).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
     files += [REPO / w for w in manifest().get("wheels", [])]

@@ -54,7 +54,7 @@ def test_our_platform_split_is_blenders(fetch_wheels, blender_ext, lock):
 
 
 def expected_sources() -> set[str]:
-    names = {"__init__.py", "blender_manifest.toml"}
+    names = {"__init__.py", "blender_manifest.toml", "LICENSE"}
     for package in ("camplace_addon", "core"):
         for path in (REPO / package).rglob("*"):
             rel = path.relative_to(REPO)

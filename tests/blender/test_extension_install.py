@@ -110,8 +110,11 @@ def test_wheels_unpacked_at_pinned_versions(installed_extension, bundled_wheels)
 FRESH_BLENDER_SCRIPT = r"""
 import json, sys
 import bpy, addon_utils
-bpy.ops.wm.read_userpref()
 module = sys.argv[1]
+if bpy.app.version >= (4, 3):
+    bpy.ops.wm.read_userpref()
+else:   # bpy 4.2's read_userpref dies with SIGSEGV even without add-ons; enable it as the file would
+    addon_utils.enable(module, default_set=True)
 import trimesh, embreex, yourdfpy, lxml.etree, collada, numpy
 mesh = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
 hits = mesh.ray.intersects_location([[0.0, 0.0, -5.0]], [[0.0, 0.0, 1.0]])[0]
