@@ -39,6 +39,7 @@ def main():
     ap.add_argument("--cells", default="ur3,panda")
     ap.add_argument("--counts", default="1,2,3,4")
     ap.add_argument("--exact-limit", type=float, default=120.0)
+    ap.add_argument("--optimizers", default="paper-greedy,orientation-greedy,local-search,exact")
     ap.add_argument("--cold", action="store_true",
                     help="also time one uncached prepare (the sight lines), to compare whole plans")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers.json")
@@ -56,9 +57,9 @@ def main():
         cell = load_cell(CELLS[name], {"threads": 2})
         cold = None
         if args.cold:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             prepare_cell(cell, None)
-            cold = time.perf_counter() - t0
+            cold = {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
             print(name, "cold prepare", cold, flush=True)
         t0 = time.perf_counter()
         prepared = prepare_cell(cell, DiskCache(default_cache_dir()))
@@ -68,28 +69,42 @@ def main():
         print(name, "prepared", res["prepare_s"], flush=True)
 
         def run(opt, k):
+            c0 = time.process_time()
             try:
                 p = plan(prepared, imp, max_cameras=k, target_coverage=1.0, optimizer=opt)
             except CellError as exc:           # e.g. exact's memory refusal: recorded, not fatal
                 res["rows"].append({"k": k, "optimizer": opt.name, "refused": str(exc)})
                 print(name, opt.name, k, "refused:", exc, flush=True)
                 return None
-            r = row(p, k, {"optimizer": opt.name})
+            # CPU seconds (both threads) as well as wall: the 2-core machine is shared, and the
+            # CPU time is what stays comparable between runs made under different load.
+            r = row(p, k, {"optimizer": opt.name, "selection_cpu_s": time.process_time() - c0})
             res["rows"].append(r)
-            print(name, opt.name, k, f"{100 * p.coverage:.3f}", f"{p.timings['selection']:.1f}s", r["stop"],
+            print(name, opt.name, k, f"{100 * p.coverage:.3f}", f"{p.timings['selection']:.1f}s",
+                  f"cpu {r['selection_cpu_s']:.1f}s", r["stop"],
                   r["bound"], r["within_pct"], r["single_failure"], flush=True)
             return p
 
-        for k in counts:
-            run(PaperGreedy(), k)
-        og = run(OrientationGreedy(), max(counts))
-        for i, c in enumerate(og.cameras[:-1] if og else []):
-            res["rows"].append({"k": i + 1, "optimizer": "orientation-greedy", "coverage": c.coverage, "prefix": True})
-        for k in counts:
-            run(LocalSearch(), k)
-        for k in counts:
-            run(Exact(time_limit=args.exact_limit), k)
-        results[name] = res
+        chosen = args.optimizers.split(",")
+        if "paper-greedy" in chosen:
+            for k in counts:
+                run(PaperGreedy(), k)
+        if "orientation-greedy" in chosen:
+            og = run(OrientationGreedy(), max(counts))
+            for i, c in enumerate(og.cameras[:-1] if og else []):
+                res["rows"].append({"k": i + 1, "optimizer": "orientation-greedy", "coverage": c.coverage,
+                                    "prefix": True})
+        if "local-search" in chosen:
+            for k in counts:
+                run(LocalSearch(), k)
+        if "exact" in chosen:
+            for k in counts:
+                run(Exact(time_limit=args.exact_limit), k)
+        results.setdefault(name, {}).update({x: v for x, v in res.items() if x != "rows"})
+        results[name].setdefault("rows", [])
+        # Rows of this run replace earlier rows of the same optimizer and count.
+        done = {(r["optimizer"], r["k"]) for r in res["rows"]}
+        results[name]["rows"] = [r for r in results[name]["rows"] if (r["optimizer"], r["k"]) not in done] + res["rows"]
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=1, default=float) + "\n")
     return 0

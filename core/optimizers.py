@@ -20,7 +20,6 @@ import time
 
 import numpy as np
 
-from .camera import look_at
 from .coverage import importance_centre
 from .orientations import OrientationSpec, all_candidate_poses, candidate_poses, cluster_centres, orientation_sets
 from .planner import GreedyOptimizer, PlannedCamera
@@ -385,10 +384,95 @@ class MatrixOptimizer(_Options):
         return cameras, stop, details
 
 
+def lazy_greedy_poses(prepared, weights, sets, max_cameras, target, progress=None, batch: int = 32):
+    """CELF greedy over every pose of ``sets`` (K lists of one pose per position, None: none).
+
+    Exactly the plain greedy with devaluation over that fixed candidate set — each round the
+    pose with the largest exact gain Σ remaining[seen], ties to the lowest (set, position) — but
+    a pose's gain is recomputed only while its stale value (from an earlier round: never below
+    today's gain, coverage being submodular) could still beat the best fresh one. The stale
+    values come from one shared scoring pass per round (``prepared.score``), inflated by its
+    float32 rounding so they stay upper bounds. Returns ``(cameras, stop, evaluations)``:
+    evaluations counts the exact gains computed.
+    """
+    weights = np.asarray(weights, np.float64)
+    total = float(weights.sum())
+    n_pos = len(prepared.candidates)
+    valid = np.array([[p is not None for p in s] for s in sets]).ravel()
+    stale = prepared.score(sets, weights, progress).ravel() * (1.0 + 1e-5) + 1e-12 * total
+    stale[~valid] = -np.inf
+    fresh = np.full(stale.shape, -1)            # round in which stale[i] was made exact
+    remaining = weights.copy()
+    cameras, stop, evaluations = [], "max_cameras", 0
+
+    def pose_of(i):
+        k, c = divmod(int(i), n_pos)
+        return sets[k][c], c
+
+    for r in range(max_cameras):
+        report(progress, "lazy greedy", r, max_cameras)
+        if r > 0:
+            # After the first pick most stale values are far above every fresh gain (one camera
+            # often sees most of the importance), so CELF alone would recompute nearly all of
+            # them: one shared scoring pass on the residual tightens them all at once (cheap, as
+            # little weight is left), and CELF only settles the top few exactly.
+            rescored = prepared.score(sets, remaining).ravel() * (1.0 + 1e-5) + 1e-12 * total
+            stale = np.where(np.isfinite(stale), np.minimum(stale, rescored), stale)
+        while True:
+            # Order by value, then index: the first fresh entry wins when nothing stale can beat it.
+            order = np.lexsort((np.arange(len(stale)), -stale))
+            top = order[0]
+            if fresh[top] == r or not np.isfinite(stale[top]):
+                break
+            todo = [i for i in order[:batch] if fresh[i] != r and np.isfinite(stale[i])]
+            poses, rows = zip(*(pose_of(i) for i in todo))
+            seen = prepared.seen(list(poses), rows=list(rows))
+            # Never above the stale value: rounding must not reorder what submodularity orders.
+            stale[todo] = np.minimum(seen @ remaining, stale[todo])
+            fresh[todo] = r
+            evaluations += len(todo)
+        if not np.isfinite(stale[top]) or stale[top] <= 0:
+            stop = "no_gain"
+            break
+        pose, c = pose_of(top)
+        seen = prepared.seen([pose], rows=[c])[0]
+        gain = float(remaining[seen].sum()) / total
+        remaining[seen] = 0.0
+        coverage = 1.0 - float(remaining.sum()) / total
+        cameras.append(PlannedCamera(f"CamPlace_Camera_{r + 1}", pose, gain, coverage, c))
+        stale[top] = -np.inf                    # chosen: seen twice adds nothing
+        if coverage >= target - 1e-12:
+            stop = "target"
+            break
+    report(progress, "lazy greedy", max_cameras, max_cameras)
+    return cameras, stop, evaluations
+
+
 class LazyGreedy(MatrixOptimizer):
-    """``lazy-greedy``: CELF greedy over the pruned candidate matrix."""
+    """``lazy-greedy``: CELF greedy over every (position, orientation) candidate.
+
+    The orientation sets are those of :func:`camplace.orientations.all_candidate_poses` (around
+    the centre of the full importance, fixed for every round). With ``redundancy`` > 1 or
+    ``min_cameras`` it runs on the pruned candidate matrix instead, like the other matrix
+    optimizers.
+    """
 
     name = "lazy-greedy"
+
+    def select(self, prepared, weights, max_cameras, target, progress=None):
+        if self.redundancy > 1 or self.min_cameras:
+            return MatrixOptimizer.select(self, prepared, weights, max_cameras, target, progress)
+        t0 = time.perf_counter()
+        sets, _ = all_candidate_poses(prepared, weights, self.spec)
+        cameras, stop, evaluations = lazy_greedy_poses(prepared, weights, sets, max_cameras, target, progress)
+        n_poses = sum(p is not None for s in sets for p in s)
+        details = {"optimizer_options": self.options(), "evaluations": int(evaluations), "candidates": int(n_poses),
+                   "orientations_per_position": len(sets), "search_seconds": time.perf_counter() - t0}
+        if self.bound and cameras:
+            over = (f"every set of {len(cameras)} of the {n_poses} (position, orientation) poses around the "
+                    f"importance centre")
+            details.update(residual_bound(prepared, weights, cameras, [sets], over, self.redundancy))
+        return cameras, stop, details
 
     def _solve(self, m, k, target, lazy, highs_limit):
         return lazy if len(lazy.chosen) <= k else _maxcover().lazy_greedy(m, k, target=target, redundancy=self.redundancy)

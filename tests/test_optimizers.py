@@ -10,7 +10,7 @@ from camplace import maxcover
 from camplace.cellfile import load_cell
 from camplace.cli import main
 from camplace.optimizers import (Anneal, Exact, LazyGreedy, LocalSearch, OrientationGreedy, PaperGreedy,
-                                 coverage_matrix, pruned_candidates)
+                                 coverage_matrix, lazy_greedy_poses, pruned_candidates)
 from camplace.orientations import all_candidate_poses
 from camplace.pipeline import plan_cell, plan_files
 from camplace.planner import GreedyOptimizer, builtin_optimizers, plan
@@ -63,14 +63,55 @@ def test_each_plans_monotone_and_bounded(runs, name):
 
 def test_local_search_and_exact_order(runs):
     cov = {n: r.plan.coverage for n, r in runs.items()}
-    assert cov["local-search"] >= cov["lazy-greedy"] - 1e-12
     assert "optimal" in str(runs["exact"].plan.stop_reason)
-    for name in ("lazy-greedy", "local-search", "anneal", "paper-greedy"):
-        # paper-greedy's picks are rows of the matrix, so the optimum is at least as good
+    for name in ("local-search", "anneal", "paper-greedy"):
+        # their picks are rows of the pruned matrix (paper-greedy's are added), so the optimum
+        # over that matrix is at least as good
         assert cov["exact"] >= cov[name] - 1e-9, name
-    # the bound of every plan is at least the optimum over the candidates it is a bound over
-    for name in ("lazy-greedy", "local-search", "anneal", "exact"):
+    # the bound of every plan is at least the plan's coverage and the optimum over the same rows
+    for name in ("local-search", "anneal", "exact"):
         assert runs[name].plan.details["upper_bound"]["value"] >= cov["exact"] - 1e-9
+    for name in cov:
+        assert runs[name].plan.details["upper_bound"]["value"] >= cov[name] - 1e-12, name
+
+
+def _plain_greedy(prepared, weights, sets, k):
+    """Greedy with devaluation over a fixed pose set, every gain recomputed exactly each round."""
+    remaining = np.asarray(weights, np.float64).copy()
+    flat = [(p, c) for s in sets for c, p in enumerate(s)]
+    chosen = []
+    for _ in range(k):
+        gains = np.full(len(flat), -np.inf)
+        for start in range(0, len(flat), 256):
+            part = [(i, p, c) for i, (p, c) in enumerate(flat[start:start + 256], start) if p is not None]
+            seen = prepared.seen([p for _, p, _ in part], rows=[c for _, _, c in part])
+            gains[[i for i, _, _ in part]] = seen @ remaining
+        gains[chosen] = -np.inf
+        best = int(np.argmax(gains))                   # first maximum: the lowest (set, position)
+        if gains[best] <= 0:
+            break
+        chosen.append(best)
+        p, c = flat[best]
+        remaining[prepared.seen([p], rows=[c])[0]] = 0.0
+    return [flat[i] for i in chosen]
+
+
+def test_lazy_greedy_equals_plain_greedy_over_every_pose(runs):
+    run = runs["lazy-greedy"]
+    p = run.prepared
+    w = p.support.gather(run.importance.importance).astype(np.float64)
+    sets, _ = all_candidate_poses(p, w)
+    n_poses = sum(x is not None for s in sets for x in s)
+    assert run.plan.details["candidates"] == n_poses and len(sets) >= 64
+    plain = _plain_greedy(p, w, sets, len(run.plan.cameras))
+    assert len(plain) == len(run.plan.cameras) >= 1
+    for cam, (pose, c) in zip(run.plan.cameras, plain):
+        assert cam.candidate == c and cam.pose == pose
+    # CELF re-evaluated only a small part of the candidates
+    assert run.plan.details["evaluations"] < 0.5 * n_poses * len(run.plan.cameras)
+    cameras, _, _ = lazy_greedy_poses(p, w, sets, 3, 1.0)
+    plain3 = _plain_greedy(p, w, sets, 3)
+    assert [(c.candidate, c.pose) for c in cameras] == [(c, pose) for pose, c in plain3]
 
 
 def test_exact_beats_all_on_one_matrix(runs):
