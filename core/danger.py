@@ -68,28 +68,38 @@ def danger_field(points: np.ndarray, sources: np.ndarray, velocities: np.ndarray
     with ``velocities`` (m, 3) m/s: eq. 19, the sum of eq. 18 over the sources.
 
     Distances are clamped to ``min_distance`` (m; default ``params.min_distance``, and 1e-6 m
-    if that is 0). The work is (n × m) products in chunks of ``chunk`` points, in float32 with
-    the sums over sources in float64 (relative error ~1e-6).
+    if that is 0). See :func:`danger_fields` for the arithmetic.
+    """
+    return danger_fields(points, sources, np.asarray(velocities, float)[None], params, min_distance, chunk)[0]
+
+
+def danger_fields(points: np.ndarray, sources: np.ndarray, velocity_sets: np.ndarray, params: DangerParams,
+                  min_distance: float | None = None, chunk: int = 512) -> np.ndarray:
+    """KSDF (S, n) at ``points`` (n, 3) for S motions of the same sources (m, 3): ``velocity_sets``
+    (S, m, 3) m/s — one pass over the (n × m) distances serves every motion (robot states with
+    the same geometry, e.g. a platform driving with its arm still).
+
+    The work is (n × m) in chunks of ``chunk`` points, float32 with sums in float64 (relative
+    error ~1e-6).
     """
     points = np.asarray(points, float).reshape(-1, 3)
     sources = np.asarray(sources, float).reshape(-1, 3)
-    velocities = np.asarray(velocities, float).reshape(-1, 3)
-    if len(sources) != len(velocities):
-        raise ValueError("danger_field: one velocity per source")
-    out = np.zeros(len(points))
+    vel = np.asarray(velocity_sets, float).reshape(-1, len(sources), 3)
+    out = np.zeros((len(vel), len(points)))
     if len(sources) == 0 or len(points) == 0:
         return out
     d_min = float(min_distance if min_distance is not None else params.min_distance) or 1e-6
-    speed = np.linalg.norm(velocities, axis=1)
+    speed = np.linalg.norm(vel, axis=2)                               # (S, m)
     src = sources.astype(np.float32)
-    sv = np.einsum("ij,ij->i", sources, velocities)
+    sv = np.einsum("mj,smj->sm", sources, vel)                        # (S, m) r_t · v
     # Sums over the sources as matrix products of 1/d, 1/d², 1/d³ (float32; sums in float64):
     #   Σ k1/d + Σ k2 γ|v|/d² + k2 [r · Σ v/d³ − Σ (r_t·v)/d³],
     # since (r − r_t)·v / d³ is eq. 18's k2|v| cos/d² term.
     w_static = np.full(len(sources), params.k1, np.float32)
-    w_speed = (params.k2 * params.gamma * speed).astype(np.float32)
-    w_vel = np.ascontiguousarray((params.k2 * velocities).astype(np.float32))
-    w_sv = (params.k2 * sv).astype(np.float32)
+    w_speed = np.ascontiguousarray((params.k2 * params.gamma * speed).T.astype(np.float32))      # (m, S)
+    w_cubic = np.ascontiguousarray(np.concatenate([params.k2 * vel.transpose(1, 0, 2).reshape(len(sources), -1),
+                                                   -params.k2 * sv.T], axis=1).astype(np.float32))  # (m, 4S)
+    n_s = len(vel)
     floor2 = np.float32(d_min * d_min)
     for start in range(0, len(points), chunk):
         p = points[start:start + chunk]
@@ -104,16 +114,24 @@ def danger_field(points: np.ndarray, sources: np.ndarray, velocities: np.ndarray
         np.maximum(d2, floor2, out=d2)
         inv = np.sqrt(d2, out=d2)
         np.reciprocal(inv, out=inv)
-        total = (inv @ w_static).astype(float)
+        total = np.repeat((inv @ w_static).astype(float)[None], n_s, axis=0)
         inv2 = inv * inv
-        total += inv2 @ w_speed
+        total += _products(inv2, w_speed).T
         inv2 *= inv                                          # 1/d³
-        # Three matrix-vector products: BLAS is slow for an (n, m) @ (m, 3) product too.
-        for axis in range(3):
-            total += p[:, axis] * (inv2 @ w_vel[:, axis])
-        total -= inv2 @ w_sv
-        out[start:start + chunk] = total
+        cubic = _products(inv2, w_cubic)                     # (c, 4S): Σ v_x/d³, Σ v_y/d³, Σ v_z/d³ per motion, then −Σ r_t·v/d³
+        for k in range(n_s):
+            total[k] += cubic[:, 3 * k] * p[:, 0] + cubic[:, 3 * k + 1] * p[:, 1] + cubic[:, 3 * k + 2] * p[:, 2]
+            total[k] += cubic[:, 3 * n_s + k]
+        out[:, start:start + chunk] = total
     return out
+
+
+def _products(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` (float64 result) as matrix-vector products when ``b`` has few columns: BLAS is
+    slow for an (n, m) @ (m, k) product with small k here."""
+    if b.shape[1] > 8:
+        return (a @ b).astype(float)
+    return np.column_stack([(a @ b[:, k]).astype(float) for k in range(b.shape[1])])
 
 
 def surface_points(vertices: np.ndarray, faces: np.ndarray, resolution: float):

@@ -92,32 +92,50 @@ def _bins_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray, resolution: int) -> n
 
 
 def box_bins(local_corners: np.ndarray, resolution: int) -> np.ndarray:
-    """Bins (sorted, unique) whose directions can meet a convex body whose bounding box has the
-    corners ``local_corners`` (8, 3), seen from the origin: per cube face, the bin rectangle of
-    the corners' central projection (the whole face when the box straddles its plane)."""
+    """Bins whose directions can meet a convex body inside the box with corners ``local_corners``
+    (8, 3) (corner k has bit a of k set for the upper side of robot-frame axis a), seen from
+    the origin.
+
+    Per cube face, the bin rectangle that bounds the central projection of the box clipped to the
+    face's side (comp > 0): its corners there and the points where its edges cross comp = ε,
+    projected and clipped to the face. A superset of the bins the body can cover.
+    """
     r = int(resolution)
+    eps = 1e-6
+    edges = [(k, k | (1 << a)) for k in range(8) for a in range(3) if not k & (1 << a)]
     out = []
     for a in range(3):
         for neg in (0, 1):
             comp = (-1.0 if neg else 1.0) * local_corners[:, a]
-            if comp.max() <= 0.0:
+            if comp.max() <= eps:
                 continue
-            if comp.min() <= 1e-9:
-                iu0, iu1, iv0, iv1 = 0, r - 1, 0, r - 1
-            else:
-                u = local_corners[:, (a + 1) % 3] / comp
-                v = local_corners[:, (a + 2) % 3] / comp
-                if u.max() < -1.0 or u.min() > 1.0 or v.max() < -1.0 or v.min() > 1.0:
-                    continue
-                iu0, iu1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (u.min(), u.max()))
-                iv0, iv1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (v.min(), v.max()))
+            pts = [local_corners[comp > eps]]
+            for i, j in edges:
+                ci, cj = comp[i], comp[j]
+                if (ci > eps) != (cj > eps):
+                    t = (eps - ci) / (cj - ci)
+                    pts.append((local_corners[i] + t * (local_corners[j] - local_corners[i]))[None])
+            p = np.vstack(pts)
+            c = np.maximum((-1.0 if neg else 1.0) * p[:, a], eps)
+            u = p[:, (a + 1) % 3] / c
+            v = p[:, (a + 2) % 3] / c
+            if u.max() < -1.0 or u.min() > 1.0 or v.max() < -1.0 or v.min() > 1.0:
+                continue
+            iu0, iu1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (u.min(), u.max()))
+            iv0, iv1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (v.min(), v.max()))
             face = 2 * a + neg
             iu = np.arange(iu0, iu1 + 1)
             iv = np.arange(iv0, iv1 + 1)
             out.append((face * r * r + iu[:, None] * r + iv[None, :]).ravel())
-    if not out:
-        return np.zeros(0, np.int64)
-    return np.unique(np.concatenate(out))
+    # Different faces never share a bin and one face's rectangle has no repeats.
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+def rotate(directions: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``directions @ rot.T`` (n, 3) float32, written out: BLAS is slow for (n, 3) @ (3, 3)."""
+    d = np.asarray(directions, np.float32)
+    r = np.asarray(rot, np.float32)
+    return (d[:, 0:1] * r[:, 0] + d[:, 1:2] * r[:, 1] + d[:, 2:3] * r[:, 2]).astype(np.float32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,8 +151,24 @@ class FrustumIndex:
 
     def sums(self, values: np.ndarray) -> np.ndarray:
         """(O,) the sum of ``values`` (B,) over each orientation's bins (float64)."""
-        cs = np.concatenate([[0.0], np.cumsum(np.asarray(values, float)[self.bins])])
+        gathered = np.asarray(values, float)[self.bins]
+        if len(gathered) and np.all(self.indptr[1:] > self.indptr[:-1]):
+            return np.add.reduceat(gathered, self.indptr[:-1])
+        cs = np.concatenate([[0.0], np.cumsum(gathered)])
         return cs[self.indptr[1:]] - cs[self.indptr[:-1]]
+
+    def sparse_sums(self, bins: np.ndarray, values: np.ndarray, n_orient: int) -> np.ndarray:
+        """(O,) like :meth:`sums` for values given only at ``bins`` (k,) (others 0): through
+        the inverse index, so the work is the orientations that see those bins."""
+        out = np.zeros(n_orient)
+        if len(bins) == 0:
+            return out
+        lo, hi = self.inv_indptr[bins], self.inv_indptr[bins + 1]
+        lengths = hi - lo
+        owner = np.repeat(np.arange(len(bins)), lengths)
+        pos = lo[owner] + np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        np.add.at(out, self.inv_orient[pos], np.asarray(values, float)[owner])
+        return out
 
     def mask(self, orientation: int, n_bins: int) -> np.ndarray:
         """Bool (B,): the bins inside one orientation's frustum."""
@@ -191,12 +225,15 @@ def first_hits(scene, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class RobotStateData:
     """One robot state in the robot frame: ``occupied`` (N,) bool cells of R ∪ E, ``ksdf`` (N,)
-    eq. 19 at every cell centre, ``scene`` the robot + environment, ``link_poses`` {link: (4, 4)}."""
+    eq. 19 at every cell centre, ``scene`` the robot + environment, ``link_poses`` {link: (4, 4)};
+    states with the same geometry in the robot frame (same arm joints, and no static obstacle
+    that moves relative to the platform) share a ``group`` and their scene and occupancy."""
 
     occupied: np.ndarray
     ksdf: np.ndarray
     scene: object
     link_poses: dict
+    group: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -233,6 +270,8 @@ class Scenes:
     skipped: tuple                # (robot, human, reason)
     candidates: object            # camplace.mounted.Candidates
     threads: int = 1
+    groups: tuple = ()            # (state ids, ...) per geometry group
+    group_weights: tuple = ()     # (N,) Σ over a group's states of (configurations) · KSDF
     timings: dict = field(default_factory=dict)
 
     @property
@@ -294,8 +333,8 @@ class PositionResult:
     ``hv`` (O,) Σ_j KSDF-weighted HV, ``hv_count`` (O,) human cells seen (all configurations),
     ``hv_config`` (O, C) bool — the human seen at all in configuration j — when asked for;
     ``bits`` (k,) the human-cell bits this position can see and ``bit_bins`` (k,) their bins;
-    ``rays`` cast; ``fa_masks`` {config: (N,) bool free cells seen from here, any orientation} and
-    ``cell_bins`` (N,) with ``detail``."""
+    ``rays`` cast; with ``detail``, ``fa_masks`` {config: ((N,) bool free cells seen from here in
+    any orientation, (N,) their bins)}."""
 
     fa: np.ndarray
     hv: np.ndarray
@@ -317,47 +356,50 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
     local = cand.points[p]
     n_bins = len(scenes.directions)
     fa_bins = np.zeros(n_bins)
-    hv_bins = np.zeros(n_bins)
-    cnt_bins = np.zeros(n_bins)
+    hv_w = []
     bits, bit_bins = [], []
     rays = 0
     fa_masks = {} if detail else None
     cfg_bins = [] if per_config else None
-    mapping, mkey = None, None
     by_state = {}
     for j, cfg in enumerate(scenes.configs):
         by_state.setdefault(cfg.robot, []).append(j)
     cell_bins = None
-    for r, cfg_ids in by_state.items():
-        st = scenes.states[r]
-        pose = st.link_poses[link]
+    for g, members in enumerate(scenes.groups):
+        cfg_ids = [j for r in members for j in by_state.get(r, [])]
+        if not cfg_ids:
+            continue
+        st0 = scenes.states[members[0]]
+        pose = st0.link_poses[link]
         rot = pose[:3, :3]
         origin = rot @ local + pose[:3, 3]
-        key = (tuple(np.round(origin, 9)), tuple(np.round(rot, 9).ravel()))
-        if key != mkey:
-            mapping, mkey = _mapping(scenes, origin, rot), key
+        mapping = _mapping(scenes, origin, rot)
         cell_bins = mapping.bins
-        dirs = scenes.directions @ rot.T
-        t_env = first_hits(st.scene, origin, dirs)
+        dirs = rotate(scenes.directions, rot)
+        t_env = first_hits(st0.scene, origin, dirs)
         rays += len(dirs)
         depth = mapping.depth
-        free = (~st.occupied) & (depth >= scenes.near) & (depth < scenes.far) & (depth < t_env[mapping.bins])
-        w_free = np.where(free, st.ksdf, 0.0)
-        per_bin = np.bincount(mapping.bins, weights=w_free, minlength=n_bins)
-        fa_bins += len(cfg_ids) * per_bin
+        free = (~st0.occupied) & (depth >= scenes.near) & (depth < scenes.far) & (depth < t_env[mapping.bins])
+        # Every configuration of the group adds its state's KSDF over the same free cells.
+        fa_bins += np.bincount(mapping.bins, weights=np.where(free, scenes.group_weights[g], 0.0), minlength=n_bins)
+        order = start = None
+        if len(cfg_ids) >= 4:
+            # Cells sorted by bin once, so each configuration touches only the cells behind it.
+            order = np.argsort(mapping.bins, kind="stable")
+            start = np.searchsorted(mapping.bins[order], np.arange(n_bins + 1))
         for j in cfg_ids:
             cfg = scenes.configs[j]
+            st = scenes.states[cfg.robot]
             # HV (eq. 14): one exact ray per human cell; blocked if R ∪ E is met before the human.
             v = cfg.centres - origin
             dh = np.sqrt(np.einsum("ij,ij->i", v, v))
             hdirs = v / dh[:, None]
             t_h = first_hits(cfg.scene, origin, hdirs)
-            blocked = occluded(st.scene, np.broadcast_to(origin, hdirs.shape), hdirs, np.minimum(t_h, dh))
+            blocked = occluded(st0.scene, np.broadcast_to(origin, hdirs.shape), hdirs, np.minimum(t_h, dh))
             rays += 2 * len(hdirs)
             vis = (~blocked) & (t_h < MISS) & (dh >= scenes.near) & (dh < scenes.far)
             hb = direction_bins(hdirs @ rot, scenes.resolution)
-            np.add.at(hv_bins, hb[vis], cfg.weights[vis])
-            np.add.at(cnt_bins, hb[vis], 1.0)
+            hv_w.append(cfg.weights[vis])
             bits.append(cfg.bit_offset + np.flatnonzero(vis))
             bit_bins.append(hb[vis])
             if per_config:
@@ -365,23 +407,34 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             # FA (eq. 13) also needs depth(X) < H_DM: cells behind the human leave the free area,
             # and so do the human cells themselves.
             sil = box_bins((cfg.corners - origin) @ rot, scenes.resolution)
-            t_sil = first_hits(cfg.scene, origin, scenes.directions[sil] @ rot.T)
+            t_sil = first_hits(cfg.scene, origin, rotate(scenes.directions[sil], rot))
             rays += len(sil)
             hit = t_sil < MISS
             sil, t_sil = sil[hit], t_sil[hit]
             removed = np.zeros(0, np.int64)
             if len(sil):
-                t_bin = np.full(n_bins, np.inf, np.float32)
-                t_bin[sil] = t_sil
-                removed = np.flatnonzero(free & (depth >= t_bin[mapping.bins]))
+                if order is None:
+                    t_bin = np.full(n_bins, np.inf, np.float32)
+                    t_bin[sil] = t_sil
+                    removed = np.flatnonzero(free & (depth >= t_bin[mapping.bins]))
+                else:
+                    lo, hi = start[sil], start[sil + 1]
+                    lengths = hi - lo
+                    owner = np.repeat(np.arange(len(sil)), lengths)
+                    pos = lo[owner] + np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+                    cells = order[pos]
+                    removed = cells[free[cells] & (depth[cells] >= t_sil[owner])]
             own = cfg.cells[free[cfg.cells]]
             removed = np.union1d(removed, own)
             np.subtract.at(fa_bins, mapping.bins[removed], st.ksdf[removed])
             if detail:
                 mask = free.copy()
                 mask[removed] = False
-                fa_masks[j] = mask
+                fa_masks[j] = (mask, mapping.bins)
     fr = scenes.frustum
+    n_o = len(fr.indptr) - 1
+    all_bins = np.concatenate(bit_bins) if bit_bins else np.zeros(0, np.int64)
+    all_w = np.concatenate(hv_w) if hv_w else np.zeros(0)
     hv_config = None
     if per_config:
         hv_config = np.zeros((len(fr.indptr) - 1, len(scenes.configs)), bool)
@@ -389,7 +442,8 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             for b in ub:
                 hv_config[fr.inv_orient[fr.inv_indptr[b]:fr.inv_indptr[b + 1]], j] = True
     return PositionResult(
-        fa=np.maximum(fr.sums(fa_bins), 0.0), hv=fr.sums(hv_bins), hv_count=np.rint(fr.sums(cnt_bins)),
+        fa=np.maximum(fr.sums(fa_bins), 0.0), hv=fr.sparse_sums(all_bins, all_w, n_o),
+        hv_count=np.rint(fr.sparse_sums(all_bins, np.ones(len(all_bins)), n_o)),
         bits=np.concatenate(bits) if bits else np.zeros(0, np.int64),
         bit_bins=np.concatenate(bit_bins) if bit_bins else np.zeros(0, np.int64), rays=rays,
         hv_config=hv_config, fa_masks=fa_masks, cell_bins=cell_bins)
@@ -404,7 +458,8 @@ class CandidateTable:
     (P·O,) bool, the pose sees the human in at least one configuration (P_valid, section 5);
     ``hv_bits`` (V, ceil(H/8)) uint8 packed HV bits of the valid poses (``valid_index`` (V,)
     their pose numbers), or None when not kept; ``hv_config`` (P·O, C) bool or None;
-    ``rays`` cast in all."""
+    ``rays`` cast in all; with the bits also, per position, ``position_bits`` (bits, bins) and
+    ``fa_packed`` {config: packed (N,) free-area mask over all orientations}."""
 
     hs: np.ndarray
     fa: np.ndarray
@@ -414,11 +469,17 @@ class CandidateTable:
     hv_config: np.ndarray | None
     rays: int
     orientations: int
+    position_bits: list | None = None
+    fa_packed: list | None = None
 
 
 def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progress=None) -> CandidateTable:
     """:func:`position_pass` for every candidate position (in ``scenes.threads`` threads; Embree
-    and the large numpy operations release the GIL), gathered in position order."""
+    and the large numpy operations release the GIL), gathered in position order.
+
+    With ``keep_bits`` each position's visible human-cell bits and its free-area masks (packed,
+    per configuration) are kept too, so a sensor set's exact sets can be read back later without
+    casting again (:func:`pose_sets` with ``table``)."""
     cand = scenes.candidates
     n_o = cand.orientations
     n_bits = scenes.n_bits
@@ -432,8 +493,17 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
     fr = scenes.frustum
     done = 0
 
+    position_bits = [None] * cand.positions if keep_bits else None
+    fa_packed = [None] * cand.positions if keep_bits else None
+
     def one(p):
-        return p, position_pass(scenes, p, per_config=per_config)
+        res = position_pass(scenes, p, detail=keep_bits, per_config=per_config)
+        if keep_bits:
+            # Packed here, in the worker: the full masks are N bytes per configuration.
+            packed = {j: np.packbits(m) for j, (m, _) in res.fa_masks.items()}
+            res = PositionResult(res.fa, res.hv, res.hv_count, res.bits, res.bit_bins, res.rays, res.hv_config,
+                                 packed, None)
+        return p, res
 
     threads = max(1, int(scenes.threads or os.cpu_count() or 1))
     report(progress, "human visibility", 0, cand.positions)
@@ -448,6 +518,9 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
                 rays += res.rays
                 if per_config:
                     hv_cfg[sl] = res.hv_config
+                if keep_bits:
+                    position_bits[p] = (res.bits, res.bit_bins)
+                    fa_packed[p] = res.fa_masks
                 if keep_bits and ok.any():
                     block = np.zeros((n_o, n_bits), bool)
                     for bit, b in zip(res.bits, res.bit_bins):
@@ -461,7 +534,8 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
     vi = np.concatenate(idx) if idx else np.flatnonzero(valid)
     if not keep_bits:
         vi = np.flatnonzero(valid)
-    return CandidateTable(hs, np.maximum(fa, 0.0), valid, vi.astype(np.int64), hv_bits, hv_cfg, rays, n_o)
+    return CandidateTable(hs, np.maximum(fa, 0.0), valid, vi.astype(np.int64), hv_bits, hv_cfg, rays, n_o,
+                          position_bits, fa_packed)
 
 
 # ----------------------------------------------------------------------------- exact sets
@@ -474,22 +548,48 @@ class PoseSets:
     fa: dict
 
 
-def pose_sets(scenes: Scenes, pose: int, cache: dict | None = None) -> PoseSets:
-    """HV and FA (eqs. 13–14) of pose number ``pose`` (= p·O + o) in every configuration."""
+def pose_sets(scenes: Scenes, pose: int, cache: dict | None = None, table: CandidateTable | None = None) -> PoseSets:
+    """HV and FA (eqs. 13–14) of pose number ``pose`` (= p·O + o) in every configuration.
+
+    From ``table``'s kept masks when it has them (only the cell bins are recomputed, no ray is
+    cast), else by :func:`position_pass` again; ``cache`` (a dict) keeps the last 256 positions.
+    """
     n_o = scenes.candidates.orientations
     p, o = divmod(int(pose), n_o)
+    in_view = scenes.frustum.mask(o, len(scenes.directions))
     res = cache.get(p) if cache is not None else None
     if res is None:
-        res = position_pass(scenes, p, detail=True)
+        if table is not None and table.fa_packed is not None:
+            res = _from_table(scenes, table, p)
+        else:
+            res = position_pass(scenes, p, detail=True)
         if cache is not None:
             if len(cache) >= 256:
                 cache.pop(next(iter(cache)))
             cache[p] = res
-    in_view = scenes.frustum.mask(o, len(scenes.directions))
     hv = np.zeros(scenes.n_bits, bool)
     hv[res.bits[in_view[res.bit_bins]]] = True
-    fa = {j: m & in_view[res.cell_bins] for j, m in res.fa_masks.items()}
+    fa = {j: m & in_view[bins] for j, (m, bins) in res.fa_masks.items()}
     return PoseSets(hv, fa)
+
+
+def _from_table(scenes: Scenes, table: CandidateTable, p: int) -> PositionResult:
+    """A detail :class:`PositionResult` of position ``p`` rebuilt from the table's packed masks."""
+    cand = scenes.candidates
+    link, local = str(cand.link[p]), cand.points[p]
+    bins_of = {}
+    masks = {}
+    n = scenes.cells
+    for j, packed in table.fa_packed[p].items():
+        st = scenes.states[scenes.configs[j].robot]
+        if st.group not in bins_of:
+            pose = st.link_poses[link]
+            rot = pose[:3, :3]
+            bins_of[st.group] = _mapping(scenes, rot @ local + pose[:3, 3], rot).bins
+        masks[j] = (np.unpackbits(packed, count=n).astype(bool), bins_of[st.group])
+    bits, bit_bins = table.position_bits[p]
+    z = np.zeros(0)
+    return PositionResult(z, z, z, bits, bit_bins, 0, None, masks, None)
 
 
 def set_summary(scenes: Scenes, sets: list, w_hs: float, w_fa: float) -> dict:

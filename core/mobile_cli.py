@@ -101,7 +101,7 @@ def info(args, bar) -> int:
     print(f"states          {r} robot x {h} human = {r * h} configurations (before collisions are removed)")
     print(f"candidates      {cand.positions} positions x {cand.orientations} orientations = {cand.poses} poses "
           f"on {list(spec.sensors.mount.links)}")
-    print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot state")
+    print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot geometry (states with the same arm joints share one)")
     print(f"sensor          {spec.sensors.hfov_deg}° x {spec.sensors.vfov_deg}°, {spec.sensors.width}x{spec.sensors.height}, "
           f"{spec.sensors.d_min}-{spec.sensors.d_max} m; up to {spec.sensors.max_sensors} sensors")
     return 0

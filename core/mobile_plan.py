@@ -50,7 +50,7 @@ def prepare_world(spec, progress=None, engine=None) -> World:
     """Robot states (FK), their occupancy R ∪ E, KSDF (eq. 19) and ray scenes; human cells and
     scenes per collision-free configuration (P_rh)."""
     from .cellfile import _static_mesh
-    from .danger import danger_field
+    from .danger import danger_fields
     from .human import body, human_cells, human_states, mesh, to_frame
     from .human_visibility import ConfigData, RobotStateData, Scenes, corners_of
     from .mobile import hazard_samples, link_poses, load_robot, robot_mesh_at, robot_states, world_to_robot
@@ -74,21 +74,39 @@ def prepare_world(spec, progress=None, engine=None) -> World:
     samples = hazard_samples(model, states, spec.danger.resolution)
     timings = {"robot": time.perf_counter() - t0}
     t1 = time.perf_counter()
-    out_states = []
+    # States whose robot-frame geometry is the same (same arm joints; the floor does not move
+    # relative to the platform, other static obstacles do) share occupancy, scene and distances.
+    keys = []
     for r in range(len(states)):
-        report(progress, "robot states", r, len(states))
-        robot_parts = robot_mesh_at(model, poses, r)
-        to_robot = world_to_robot(states.base[r])
+        key = tuple(np.round(states.joints[r], 9))
+        if static_world:
+            key += tuple(np.round(states.base[r], 9))
+        keys.append(key)
+    groups = {}
+    for r, key in enumerate(keys):
+        groups.setdefault(key, []).append(r)
+    group_list = list(groups.values())
+    built = {}
+    ksdf = {}
+    for g, members in enumerate(group_list):
+        report(progress, "robot states", g, len(group_list))
+        r0 = members[0]
+        robot_parts = robot_mesh_at(model, poses, r0)
+        to_robot = world_to_robot(states.base[r0])
         env_parts = [(apply(to_robot, m.vertices), m.faces) for m in static_world]
         if spec.floor:
             env_parts.append(_floor(grid))
         meshes = [TriMesh(f"part{i}", v, f) for i, (v, f) in enumerate(robot_parts + env_parts)]
-        occupied = static_occupancy(grid, meshes).ravel()
-        pts, vel = samples[r]
-        ksdf = danger_field(centres, pts, vel, spec.danger, min_distance=spec.danger.min_distance or grid.voxel_size / 2)
-        out_states.append(RobotStateData(occupied, ksdf, engine.scene(robot_parts + env_parts),
-                                         {name: poses[name][r] for name in model.links}))
-    report(progress, "robot states", len(states), len(states))
+        built[g] = (static_occupancy(grid, meshes).ravel(), engine.scene(robot_parts + env_parts))
+        pts = samples[r0][0]
+        fields = danger_fields(centres, pts, np.stack([samples[r][1] for r in members]), spec.danger,
+                               min_distance=spec.danger.min_distance or grid.voxel_size / 2)
+        for r, f in zip(members, fields):
+            ksdf[r] = f
+    group_of = {r: g for g, members in enumerate(group_list) for r in members}
+    out_states = [RobotStateData(built[group_of[r]][0], ksdf[r], built[group_of[r]][1],
+                                 {name: poses[name][r] for name in model.links}, group_of[r]) for r in range(len(states))]
+    report(progress, "robot states", len(group_list), len(group_list))
     timings["robot_states"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     configs, skipped, offset = [], [], 0
@@ -111,10 +129,13 @@ def prepare_world(spec, progress=None, engine=None) -> World:
     if not configs:
         raise CellError("human: no configuration is left (every robot/human state pair collides or the human is "
                         "outside the workspace); move the human's path into the workspace, clear of the robot")
+    per_state = np.bincount([c.robot for c in configs], minlength=len(states))
+    weights = tuple(sum(per_state[r] * out_states[r].ksdf for r in members) for members in group_list)
     scenes = Scenes(grid=grid, centres=centres, near=spec.sensors.d_min, far=spec.sensors.d_max,
                     resolution=spec.sensors.bundle_resolution, directions=np.zeros((0, 3)), frustum=None,
                     states=tuple(out_states), configs=tuple(configs), skipped=tuple(skipped), candidates=None,
-                    threads=spec.threads, timings=timings)
+                    threads=spec.threads, timings=timings, groups=tuple(tuple(m) for m in group_list),
+                    group_weights=weights)
     return World(spec, model, states, hstates, scenes)
 
 
@@ -179,7 +200,8 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
     w_hs, w_fa = _weights(spec, scenes)
     multi = spec.sensors.max_sensors > 1
     if multi:
-        worst = cand.poses * ((scenes.n_bits + 7) // 8) + cand.poses * scenes.n_bits
+        worst = (cand.poses * ((scenes.n_bits + 7) // 8) + cand.poses * scenes.n_bits
+                 + cand.positions * len(scenes.configs) * (scenes.cells // 8 + 1))
         if worst > spec.memory_limit_gb * 1e9 / 2:
             raise CellError(f"sensors.max_sensors = {spec.sensors.max_sensors}: the human-visibility bits of "
                             f"{cand.poses} poses x {scenes.n_bits} human cells may need {worst / 1e9:.1f} GB, over half "
@@ -200,7 +222,7 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
         n_cells = scenes.cells
 
         def fa_union(rows):
-            sets = [pose_sets(scenes, valid[r], cache) for r in rows]
+            sets = [pose_sets(scenes, valid[r], cache, table) for r in rows]
             total = 0.0
             for j, cfg in enumerate(scenes.configs):
                 m = np.zeros(n_cells, bool)
@@ -210,7 +232,7 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
             return total
 
         inp = SearchInput(hv, scenes.bit_weights, table.fa[valid], fa_union, w_hs, w_fa, norm)
-        result = plan_sensors(inp, spec.sensors.max_sensors, seconds=spec.sensors.time_limit)
+        result = plan_sensors(inp, spec.sensors.max_sensors, seconds=spec.sensors.time_limit, progress=progress)
         chosen = tuple(int(valid[r]) for r in result.chosen.rows)
     else:
         cost = (w_hs * table.hs[valid] - w_fa * table.fa[valid]) / norm
@@ -222,7 +244,7 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
         chosen = (int(valid[best]),)
         del hs_cells
     timings["search"] = time.perf_counter() - t3
-    sets = [pose_sets(scenes, p, cache) for p in chosen]
+    sets = [pose_sets(scenes, p, cache, table) for p in chosen]
     summary = set_summary(scenes, sets, w_hs, w_fa)
     refs = {}
     if not multi:

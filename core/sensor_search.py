@@ -14,6 +14,8 @@ The search (the paper enumerates every n-subset of P_valid, eq. 22):
 - :func:`greedy` adds the sensor that lowers J most, re-scoring exactly: candidates are tried in
   the order of an upper bound on their decrease (their exact HS gain plus their whole FA, which
   bounds the FA they add), until the best exact decrease beats the next bound.
+- :func:`pair_cover` finds the best pair with |HS_s| = 0 everywhere by a threshold search over
+  the sensors' free areas (a pair's FA is at most the sum of its sensors').
 - :func:`full_cover` finds the best set of n sensors with |HS_s| = 0 everywhere by branching on
   the human cell the fewest candidates see (every cover contains one of them), then maximises
   the free area best-first over the covers (a cover's FA is at most the sum of its sensors');
@@ -135,7 +137,7 @@ def exhaustive(inp: SearchInput, n: int, limit: int = 200_000) -> SensorSet:
     return _result(inp, best, True, "exhaustive")
 
 
-def greedy(inp: SearchInput, n_max: int, eval_limit: int = 20_000) -> list:
+def greedy(inp: SearchInput, n_max: int, eval_limit: int = 2_000) -> list:
     """Greedy prefixes (list of :class:`SensorSet`, one per count 1..n_max) with exact re-scoring."""
     v, h = inp.hv.shape
     chosen, covered = [], np.zeros(h, bool)
@@ -191,7 +193,7 @@ def uncoverable_bits(inp: SearchInput) -> np.ndarray:
     return ~np.any(inp.hv, axis=0) if len(inp.hv) else np.ones(inp.hv.shape[1], bool)
 
 
-def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: int = 20_000,
+def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: int = 5_000,
                seconds: float = 60.0, max_covers: int = 20_000_000):
     """The n-set with |HS_s| = 0 everywhere and the largest free area.
 
@@ -260,6 +262,56 @@ def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: 
     return _result(inp, best, proven, "cover branch and bound", note), complete
 
 
+def _packed(hv: np.ndarray) -> np.ndarray:
+    """Bool rows (V, H) as uint64 words (V, ceil(H/64))."""
+    v, h = hv.shape
+    words = (h + 63) // 64
+    pad = np.zeros((v, words * 64), bool)
+    pad[:, :h] = hv
+    return np.packbits(pad, axis=1, bitorder="little").view(np.uint64).reshape(v, words)
+
+
+def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0):
+    """The pair with |HS_s| = 0 everywhere and the largest free area, by a threshold search:
+    first sensors a in decreasing FA, partners b that see every cell a misses, in decreasing FA,
+    stopping as soon as FA(a) + FA(b) — an upper bound on their union — cannot beat the best
+    union found. Returns (SensorSet or None, complete) like :func:`full_cover`."""
+    v, h = inp.hv.shape
+    if h == 0 or v < 2 or uncoverable_bits(inp).any():
+        return None, True
+    start = time.perf_counter()
+    words = _packed(inp.hv)
+    full = _packed(np.ones((1, h), bool))[0]
+    order = np.lexsort((np.arange(v), -inp.fa))
+    fa = inp.fa
+    fa_max = float(fa[order[0]])
+    best, best_fa, evals, stopped = None, -np.inf, 0, ""
+    for a in order:
+        if fa[a] + fa_max <= best_fa:
+            break
+        missing = full & ~words[a]
+        ok = np.all((words & missing) == missing, axis=1) & (fa > best_fa - fa[a])
+        ok[a] = False
+        partners = np.flatnonzero(ok)
+        for b in partners[np.lexsort((partners, -fa[partners]))]:
+            if fa[a] + fa[b] <= best_fa:
+                break
+            union = float(inp.fa_union([int(a), int(b)]))
+            evals += 1
+            if union > best_fa:
+                best, best_fa = (int(a), int(b)), union
+            if evals >= eval_limit:
+                stopped = f"free area re-scored for {eval_limit} pairs"
+                break
+        if stopped or time.perf_counter() - start > seconds:
+            stopped = stopped or f"time limit {seconds:g} s"
+            break
+    if best is None:
+        return None, not stopped
+    note = "" if not stopped else f"the pair search stopped ({stopped})"
+    return _result(inp, best, not stopped, "pair threshold search", note), not stopped
+
+
 def best_partial(inp: SearchInput, n: int, incumbent: SensorSet | None = None, node_limit: int = 100_000,
                  seconds: float = 60.0) -> SensorSet:
     """Branch and bound on J over n-sets (for when no n-set sees every human cell)."""
@@ -325,7 +377,7 @@ class SearchResult:
 
 
 def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_000, node_limit: int = 200_000,
-                 eval_limit: int = 20_000, seconds: float = 120.0) -> SearchResult:
+                 eval_limit: int = 5_000, seconds: float = 120.0, progress=None) -> SearchResult:
     """Raise the sensor count from 1 until |HS_s| = 0 in every configuration (section 5), at
     most ``max_sensors``; stop earlier when one more sensor leaves as much of the human
     shadowed as before, and then answer with the previous count's set."""
@@ -333,16 +385,25 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
     if v == 0:
         raise CellError("sensors: no candidate pose sees the human in any configuration (P_valid is empty); "
                         "add mount links or positions that face the human")
-    greedy_sets = greedy(inp, max_sensors, eval_limit)
+    from .progress import report
+
+    report(progress, "sensor search", 0, max_sensors)
+    greedy_sets = greedy(inp, max_sensors, min(eval_limit, 2_000))
     hidden = uncoverable_bits(inp)
     per_count = []
     stop = ""
     for n in range(1, min(max_sensors, v) + 1):
+        report(progress, "sensor search", n - 1, max_sensors)
         inc = greedy_sets[n - 1] if n - 1 < len(greedy_sets) else None
         if math.comb(v, n) <= exhaustive_limit:
             best = exhaustive(inp, n, exhaustive_limit)
         else:
-            found, complete = (None, True) if hidden.any() else full_cover(inp, n, node_limit, eval_limit, seconds)
+            if hidden.any():
+                found, complete = None, True
+            elif n == 2:
+                found, complete = pair_cover(inp, eval_limit, seconds)
+            else:
+                found, complete = full_cover(inp, n, node_limit, eval_limit, seconds)
             if found is not None:
                 best = found
             else:
@@ -370,6 +431,7 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
                     f"(best with {len(per_count)} sensors leaves {n_last.hs_cells})")
         else:
             stop = f"sensor limit {max_sensors} reached with {n_last.hs_cells} human cells still shadowed"
+    report(progress, "sensor search", max_sensors, max_sensors)
     chosen = per_count[-1]
     if hidden.any() and not stop.startswith("no set"):
         stop = f"no set reaches full visibility ({int(hidden.sum())} human cells are seen from no candidate pose); " + stop

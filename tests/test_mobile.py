@@ -21,7 +21,7 @@ from camplace.errors import CellError
 from camplace.human_visibility import (bundle_directions, direction_bins, box_bins, pose_sets, set_summary)
 from camplace.mobile_cell import parse_mobile_cell, parse_mobile_data
 from camplace.sensor_search import (SearchInput, best_partial, check_weights, exhaustive, full_cover, greedy,
-                                    plan_sensors)
+                                    pair_cover, plan_sensors)
 
 TINY = Path(__file__).parent / "data" / "mobile_tiny" / "cell.toml"
 
@@ -207,6 +207,11 @@ def test_exhaustive_and_scalable_search_agree(seed):
             assert cover.cost == pytest.approx(ref, rel=1e-12)      # a full cover is the lexicographic optimum
         else:
             assert ref > 0                                           # no n-set sees all: HS term remains
+        if n == 2:
+            pair, complete = pair_cover(inp)
+            assert complete and (pair is None) == (cover is None)
+            if pair is not None:
+                assert pair.cost == pytest.approx(ref, rel=1e-12) and pair.proven
         bb = best_partial(inp, n)
         assert bb.proven and bb.cost == pytest.approx(ref, rel=1e-12)
     g = greedy(inp, 3)
