@@ -29,7 +29,7 @@ from ..core.errors import Cancelled, CellError
 from ..core.export import read_camera_file, write_outputs
 from ..core.planner import builtin_optimizers
 from ..core.workcell import VISIBILITY_METHODS, validate_workcell
-from . import compute, extract, render, scene_build
+from . import compute, extract, render, results, scene_build
 
 _HANDLE = None
 
@@ -99,7 +99,8 @@ def cmd_plan(args, context):
     _print_cameras(run.plan)
     if args.save:
         if run.plan.cameras:
-            scene_build.write_plan(context.scene, cell, run.plan)
+            objs = scene_build.write_plan(context.scene, cell, run.plan)
+            results.record_plan(context.scene, run.plan, [o.name for o in objs])   # as the Plan button: not stale
         else:
             print(f"camplace: warning: {scene_build.no_camera_reason(run.plan)}; the scene's earlier result is kept",
                   file=sys.stderr)

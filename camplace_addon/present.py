@@ -199,6 +199,30 @@ def is_camplace_png(path) -> bool:
         return False
 
 
+# A top-level "free" box at the end of an MP4 (players skip such boxes) marks CamPlace's animations.
+_MP4_MARK = struct.pack(">I", 16) + b"free" + MARK_VALUE
+
+
+def mark_mp4(path) -> None:
+    """Append CamPlace's mark (a 16-byte ``free`` box) to the MP4 ``path``."""
+    with open(path, "ab") as fh:
+        fh.write(_MP4_MARK)
+
+
+def is_camplace_file(path) -> bool:
+    """True for a PNG or MP4 that CamPlace wrote (:func:`is_camplace_png`, :func:`mark_mp4`)."""
+    if is_camplace_png(path):
+        return True
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(12)[4:8] != b"ftyp":
+                return False
+            fh.seek(-len(_MP4_MARK), os.SEEK_END)
+            return fh.read() == _MP4_MARK
+    except OSError:
+        return False
+
+
 def is_image_file(path) -> bool:
     """True when ``path`` starts like a PNG, JPEG, GIF or MP4/MOV file (what a render may replace
     once the user agreed)."""

@@ -136,7 +136,7 @@ def check_output(path, replace: bool = False, suffix: str = ".png") -> str:
         raise CellError(f"{path} is a folder; give a {suffix} file name")
     if not os.path.isdir(os.path.dirname(path)):
         raise CellError(f"{path}: the folder {os.path.dirname(path)} does not exist")
-    if os.path.exists(path) and not present.is_camplace_png(path):
+    if os.path.exists(path) and not present.is_camplace_file(path):
         if not present.is_image_file(path):
             raise CellError(f"{path} exists and is not an image; refusing to write over it — choose a new {suffix} name")
         if not replace:
@@ -541,7 +541,8 @@ def _save_state(scene):
         "image": {a: getattr(r.image_settings, a) for a in ("file_format", "color_mode")
                   if hasattr(r.image_settings, a)},
         "shading": {a: getattr(shading, a) for a in _SHADING_ATTRS if hasattr(shading, a)},
-        "cycles": (scene.cycles.device, scene.cycles.samples) if hasattr(scene, "cycles") else None,
+        "cycles": (scene.cycles.device, scene.cycles.samples, scene.cycles.use_denoising)
+        if hasattr(scene, "cycles") else None,
         "camera": scene.camera, "frame": (scene.frame_current, scene.frame_subframe),
         "view": {a: getattr(scene.view_settings, a) for a in ("view_transform", "look", "exposure", "gamma")},
     }
@@ -561,9 +562,17 @@ def _restore_state(scene, state):
     for a, v in state["view"].items():
         setattr(scene.view_settings, a, v)
     if state["cycles"] is not None:
-        scene.cycles.device, scene.cycles.samples = state["cycles"]
+        scene.cycles.device, scene.cycles.samples, scene.cycles.use_denoising = state["cycles"]
     scene.camera = state["camera"]
     scene.frame_set(state["frame"][0], subframe=state["frame"][1])
+
+
+def _has_denoiser() -> bool:
+    try:
+        import _cycles
+    except ImportError:
+        return False
+    return bool(getattr(_cycles, "with_openimagedenoise", False))
 
 
 def _render_still(scene, engine, path):
@@ -575,6 +584,8 @@ def _render_still(scene, engine, path):
     if engine == "CYCLES":
         scene.cycles.device = "CPU"
         scene.cycles.samples = 16
+        # Debian's Blender has no OpenImageDenoise: asking for it fails the whole render.
+        scene.cycles.use_denoising = _has_denoiser()
     else:
         shading = scene.display.shading
         shading.light, shading.color_type = "STUDIO", "OBJECT"
@@ -639,13 +650,6 @@ def render_setup(context, setup: RenderSetup, data: ViewData):
             out = os.path.join(frame_dir, f"frame_{t + 1:04d}.png") if frame_dir else setup.path
             present.write_png(out, img, f"{setup.view}, step {t + 1}")
             written.append(out)
-        if not setup.animation:
-            return setup.path
-        fps = max(1.0, min(30.0, len(times) / period))   # the cycle at its real speed, within 1…30 fps
-        if bpy.app.build_options.codec_ffmpeg and _encode_mp4(written, setup.path, setup.resolution, fps):
-            shutil.rmtree(frame_dir, ignore_errors=True)
-            return setup.path
-        return frame_dir
     finally:
         for o in hidden:
             o.hide_render = False
@@ -660,11 +664,62 @@ def render_setup(context, setup: RenderSetup, data: ViewData):
                     coll.remove(coll[name])
         scene.frame_set(state["frame"][0], subframe=state["frame"][1])
         shutil.rmtree(tmpdir, ignore_errors=True)
+    if not setup.animation:
+        return setup.path
+    # Encoded once the scene is restored: Blender 4.3 crashed rendering the sequencer scene while
+    # the render's temporary objects were still there.
+    fps = max(1.0, min(30.0, len(times) / period))   # the cycle at its real speed, within 1…30 fps
+    if bpy.app.build_options.codec_ffmpeg and _encode_mp4(written, setup.path, setup.resolution, fps):
+        present.mark_mp4(setup.path)
+        shutil.rmtree(frame_dir, ignore_errors=True)
+        return setup.path
+    return frame_dir
+
+
+# Run by a second, factory-settings Blender: PNG frames → MP4 through its scene's sequencer.
+_ENCODE_SCRIPT = """
+import json, os, sys
+import bpy
+a = json.loads(sys.argv[sys.argv.index("--") + 1])
+scene = bpy.context.scene
+r = scene.render
+r.resolution_x, r.resolution_y, r.resolution_percentage = a["w"], a["h"], 100
+r.fps, r.fps_base = a["fps"], 1.0
+scene.frame_start, scene.frame_end = 1, len(a["frames"])
+sed = scene.sequence_editor_create()
+strips = sed.strips if hasattr(sed, "strips") else sed.sequences
+strip = strips.new_image("frames", a["frames"][0], 1, 1)
+for f in a["frames"][1:]:
+    strip.elements.append(os.path.basename(f))
+if hasattr(r.image_settings, "media_type"):
+    r.image_settings.media_type = "VIDEO"
+r.image_settings.file_format = "FFMPEG"
+r.ffmpeg.format, r.ffmpeg.codec, r.ffmpeg.constant_rate_factor = "MPEG4", "H264", "HIGH"
+r.use_file_extension = False
+r.filepath = a["path"]
+bpy.ops.render.render(animation=True)
+"""
 
 
 def _encode_mp4(frames, path, resolution, fps):
-    """PNG frames → H.264 MP4 through a temporary scene's sequencer; False when Blender's FFmpeg
-    cannot write it (the frames are kept then)."""
+    """PNG frames → H.264 MP4 with Blender's FFmpeg; False when that fails (the frames are kept then).
+
+    A real Blender encodes in a second Blender process (factory settings, no add-ons): the
+    sequencer render crashed Blender 4.3 inside ``--command camplace render --animation``; the
+    bpy module (no executable) encodes in a temporary scene of its own."""
+    if os.path.exists(path):
+        os.remove(path)   # checked by check_output: CamPlace's own output or agreed
+    binary = bpy.app.binary_path
+    if binary and os.path.isfile(binary) and os.path.basename(binary).lower().startswith("blender"):
+        import json
+        import subprocess
+        args = json.dumps({"frames": frames, "path": path, "w": resolution[0], "h": resolution[1], "fps": int(round(fps))})
+        try:
+            subprocess.run([binary, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr",
+                            _ENCODE_SCRIPT, "--", args], capture_output=True, timeout=600, check=False)
+        except (OSError, subprocess.TimeoutExpired):
+            return False
+        return os.path.isfile(path) and os.path.getsize(path) > 0
     tmp = bpy.data.scenes.new(f"{TEMP} Animation")
     try:
         r = tmp.render
@@ -684,8 +739,6 @@ def _encode_mp4(frames, path, resolution, fps):
         r.ffmpeg.constant_rate_factor = "HIGH"
         r.use_file_extension = False
         r.filepath = path
-        if os.path.exists(path):
-            os.remove(path)   # checked by check_output: CamPlace's own output or agreed
         bpy.ops.render.render(animation=True, scene=tmp.name)
         return os.path.isfile(path) and os.path.getsize(path) > 0
     except (RuntimeError, TypeError, AttributeError):

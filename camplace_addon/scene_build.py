@@ -249,7 +249,7 @@ def _camera_material(i: int):
     """The see-through colour of the i-th planned camera's frustum (made once per file)."""
     name = f"CamPlace Camera {i + 1}"
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.diffuse_color = (*camera_colour(i), 0.18)
+    mat.diffuse_color = (*camera_colour(i), 0.07)   # faint: the frustums overlap the whole cell
     return mat
 
 

@@ -349,7 +349,7 @@ class CAMPLACE_PT_importance_display(bpy.types.Panel):
         if get_input(obj, "Slice"):
             col.prop(mod, f'["{input_identifier("Slice Point")}"]', text="Slice Point")
             col.prop(mod, f'["{input_identifier("Slice Normal")}"]', text="Slice Normal")
-        layout.label(text=f"{obj['camplace_voxel_steps']:,} voxel-steps; colour: yellow (low) → crimson (peak)")
+        layout.label(text=f"{obj['camplace_voxel_steps']:,} voxel-steps in the cycle")
 
 
 def register_extra() -> None:

@@ -302,6 +302,8 @@ def test_cli_render_image_animation_and_help(tmp_path, capsys):
     said = capsys.readouterr().out
     if bpy.app.build_options.codec_ffmpeg:
         assert movie.is_file() and movie.read_bytes()[4:8] == b"ftyp" and "mp4 written" in said
+        assert A.present.is_camplace_file(movie)   # so the same command may run again
+        assert A.cli.main(["render", "--animation", "--out", str(movie), "--resolution", "96x64"]) == 0
     else:
         frames = sorted((tmp_path / "cycle_frames").glob("frame_*.png"))
         assert len(frames) == scene.camplace.steps and "png frames written" in said
