@@ -18,7 +18,9 @@
 #                       its plan compared with the core CLI's (out/addon_real_check/; needs .venv)
 #   blender-designer-check  tier 2: a designer's session typed into the real GUI (xdotool, Xvfb):
 #                       no crash, the objects after each Ctrl+Z, the .blend kept (out/designer/)
-#   test-real-blender   the three tier-2 checks
+#   blender-render-check  tier 2: presentation images with and without EGL, the animation, the importance
+#                       display in the GUI (scripts/render_real_check.sh, out/render_real_check/)
+#   test-real-blender   the four tier-2 checks
 #   docs-images         the real-Blender pictures of the docs, written to docs/images/ (needs .venv)
 #   clean-blender       remove $(EXT_DIST) (wheels/, the venv and the chroot are caches and kept)
 #
@@ -52,7 +54,8 @@ DOCS_IMAGES_OUT ?= $(CAMPLACE_ROOT)/out/docs_images
 
 .PHONY: blender-wheels bpy-venv extension test-blender blender-chroot blender-real-check \
         blender-real-addon-check blender-designer-check test-real-blender docs-images clean-blender \
-        _blender-real-check _blender-real-addon-check _blender-designer-check _test-real-blender
+        _blender-real-check _blender-real-addon-check _blender-designer-check _test-real-blender \
+        blender-render-check _blender-render-check
 
 blender-wheels:
 	$(PYTHON) $(CAMPLACE_ROOT)/scripts/fetch_wheels.py
@@ -105,7 +108,8 @@ test-blender: extension $(BPY_CORE_STAMP)
 # took numpy 2.4, and a fresh Python importing bpy and the bundled wheels died with SIGSEGV.  They run the add-on tests (test_addon.py: every
 # operator, panel and property in the module of that version) and the install of the built zip
 # (test_extension_install.py); the extension build itself is checked once, in test-blender.
-BPY_LTS_TESTS ?= tests/blender/test_addon.py tests/blender/test_extension_install.py tests/blender/test_designer.py
+BPY_LTS_TESTS ?= tests/blender/test_addon.py tests/blender/test_extension_install.py tests/blender/test_designer.py \
+                 tests/blender/test_render.py tests/blender/test_voxels.py
 define BPY_LTS_TIER
 BPY_VENV_$(1)  ?= $$(CAMPLACE_ROOT)/.venv-bpy$(1)
 BPY_STAMP_$(1)  = $$(BPY_VENV_$(1))/.camplace-bpy-venv
@@ -154,7 +158,14 @@ blender-real-addon-check:
 	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-addon-check
 
 test-real-blender:
-	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check _blender-designer-check
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check _blender-designer-check \
+	    _blender-render-check
+
+blender-render-check:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-render-check
+
+_blender-render-check: blender-chroot extension
+	$(CAMPLACE_ROOT)/scripts/render_real_check.sh $(EXT_LINUX_ZIP)
 
 blender-designer-check:
 	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-designer-check
