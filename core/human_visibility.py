@@ -91,10 +91,12 @@ def _bins_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray, resolution: int) -> n
     return face * (r * r) + iu * r + iv
 
 
+_EDGES = np.array([(k, k | (1 << a)) for k in range(8) for a in range(3) if not k & (1 << a)])
+
+
 def box_bins(local_corners: np.ndarray, resolution: int) -> np.ndarray:
     """Bins whose directions can meet a convex body inside the box with corners ``local_corners``
-    (8, 3) (corner k has bit a of k set for the upper side of robot-frame axis a), seen from
-    the origin.
+    (8, 3) (corners k and k | 2^a, for k without bit a, share an edge), seen from the origin.
 
     Per cube face, the bin rectangle that bounds the central projection of the box clipped to the
     face's side (comp > 0): its corners there and the points where its edges cross comp = ε,
@@ -102,31 +104,33 @@ def box_bins(local_corners: np.ndarray, resolution: int) -> np.ndarray:
     """
     r = int(resolution)
     eps = 1e-6
-    edges = [(k, k | (1 << a)) for k in range(8) for a in range(3) if not k & (1 << a)]
+    c = np.asarray(local_corners, float)
     out = []
     for a in range(3):
+        a1, a2 = (a + 1) % 3, (a + 2) % 3
         for neg in (0, 1):
-            comp = (-1.0 if neg else 1.0) * local_corners[:, a]
-            if comp.max() <= eps:
+            comp = -c[:, a] if neg else c[:, a]
+            front = comp > eps
+            if not front.any():
                 continue
-            pts = [local_corners[comp > eps]]
-            for i, j in edges:
-                ci, cj = comp[i], comp[j]
-                if (ci > eps) != (cj > eps):
-                    t = (eps - ci) / (cj - ci)
-                    pts.append((local_corners[i] + t * (local_corners[j] - local_corners[i]))[None])
-            p = np.vstack(pts)
-            c = np.maximum((-1.0 if neg else 1.0) * p[:, a], eps)
-            u = p[:, (a + 1) % 3] / c
-            v = p[:, (a + 2) % 3] / c
-            if u.max() < -1.0 or u.min() > 1.0 or v.max() < -1.0 or v.min() > 1.0:
+            if front.all():
+                u = c[:, a1] / comp
+                v = c[:, a2] / comp
+            else:
+                i, j = _EDGES[:, 0], _EDGES[:, 1]
+                cut = front[i] != front[j]
+                i, j = i[cut], j[cut]
+                t = ((eps - comp[i]) / (comp[j] - comp[i]))[:, None]
+                pts = np.vstack([c[front], c[i] + t * (c[j] - c[i])])
+                cc = np.maximum(-pts[:, a] if neg else pts[:, a], eps)
+                u = pts[:, a1] / cc
+                v = pts[:, a2] / cc
+            u0, u1, v0, v1 = u.min(), u.max(), v.min(), v.max()
+            if u1 < -1.0 or u0 > 1.0 or v1 < -1.0 or v0 > 1.0:
                 continue
-            iu0, iu1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (u.min(), u.max()))
-            iv0, iv1 = (int(np.clip(math.floor((x + 1.0) * 0.5 * r), 0, r - 1)) for x in (v.min(), v.max()))
+            iu0, iu1, iv0, iv1 = (min(max(int(math.floor((x + 1.0) * 0.5 * r)), 0), r - 1) for x in (u0, u1, v0, v1))
             face = 2 * a + neg
-            iu = np.arange(iu0, iu1 + 1)
-            iv = np.arange(iv0, iv1 + 1)
-            out.append((face * r * r + iu[:, None] * r + iv[None, :]).ravel())
+            out.append((face * r * r + np.arange(iu0, iu1 + 1)[:, None] * r + np.arange(iv0, iv1 + 1)[None, :]).ravel())
     # Different faces never share a bin and one face's rectangle has no repeats.
     return np.concatenate(out) if out else np.zeros(0, np.int64)
 
@@ -387,28 +391,30 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             # Cells sorted by bin once, so each configuration touches only the cells behind it.
             order = np.argsort(mapping.bins, kind="stable")
             start = np.searchsorted(mapping.bins[order], np.arange(n_bins + 1))
+        scratch = np.zeros(scenes.cells, bool)
         for j in cfg_ids:
             cfg = scenes.configs[j]
             st = scenes.states[cfg.robot]
             # HV (eq. 14): one exact ray per human cell; blocked if R ∪ E is met before the human.
+            # FA (eq. 13) also needs depth(X) < H_DM: the bins the human's box can cover are cast
+            # against the human in the same call.
             v = cfg.centres - origin
             dh = np.sqrt(np.einsum("ij,ij->i", v, v))
-            hdirs = v / dh[:, None]
-            t_h = first_hits(cfg.scene, origin, hdirs)
+            hdirs = (v / dh[:, None]).astype(np.float32)
+            sil = box_bins((cfg.corners - origin) @ rot, scenes.resolution)
+            t_all = first_hits(cfg.scene, origin, np.concatenate([hdirs, rotate(scenes.directions[sil], rot)]))
+            nh = len(hdirs)
+            t_h, t_sil = t_all[:nh], t_all[nh:]
             blocked = occluded(st0.scene, np.broadcast_to(origin, hdirs.shape), hdirs, np.minimum(t_h, dh))
-            rays += 2 * len(hdirs)
+            rays += 2 * nh + len(sil)
             vis = (~blocked) & (t_h < MISS) & (dh >= scenes.near) & (dh < scenes.far)
-            hb = direction_bins(hdirs @ rot, scenes.resolution)
+            local_dirs = rotate(hdirs, rot.T)
+            hb = _bins_xyz(local_dirs[:, 0], local_dirs[:, 1], local_dirs[:, 2], scenes.resolution)[vis]
             hv_w.append(cfg.weights[vis])
             bits.append(cfg.bit_offset + np.flatnonzero(vis))
-            bit_bins.append(hb[vis])
+            bit_bins.append(hb)
             if per_config:
-                cfg_bins.append(np.unique(hb[vis]))
-            # FA (eq. 13) also needs depth(X) < H_DM: cells behind the human leave the free area,
-            # and so do the human cells themselves.
-            sil = box_bins((cfg.corners - origin) @ rot, scenes.resolution)
-            t_sil = first_hits(cfg.scene, origin, rotate(scenes.directions[sil], rot))
-            rays += len(sil)
+                cfg_bins.append(np.unique(hb))
             hit = t_sil < MISS
             sil, t_sil = sil[hit], t_sil[hit]
             removed = np.zeros(0, np.int64)
@@ -424,8 +430,11 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
                     pos = lo[owner] + np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
                     cells = order[pos]
                     removed = cells[free[cells] & (depth[cells] >= t_sil[owner])]
-            own = cfg.cells[free[cfg.cells]]
-            removed = np.union1d(removed, own)
+            # The human's own cells leave the free area too (those not already behind it).
+            scratch[removed] = True
+            own = cfg.cells[free[cfg.cells] & ~scratch[cfg.cells]]
+            scratch[removed] = False
+            removed = np.concatenate([removed, own])
             np.subtract.at(fa_bins, mapping.bins[removed], st.ksdf[removed])
             if detail:
                 mask = free.copy()

@@ -231,7 +231,25 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
                 total += float(scenes.states[cfg.robot].ksdf[m].sum())
             return total
 
-        inp = SearchInput(hv, scenes.bit_weights, table.fa[valid], fa_union, w_hs, w_fa, norm)
+        sets_cache = {}
+
+        def fa_set(row):
+            hit = sets_cache.get(row)
+            if hit is None:
+                ps = pose_sets(scenes, valid[row], cache, table)
+                ids, ws = [], []
+                for j, cfg in enumerate(scenes.configs):
+                    cells = np.flatnonzero(ps.fa[j])
+                    ids.append(cells + j * n_cells)
+                    ws.append(scenes.states[cfg.robot].ksdf[cells])
+                hit = (np.concatenate(ids), np.concatenate(ws))
+                if len(sets_cache) >= 8192:
+                    sets_cache.pop(next(iter(sets_cache)))
+                sets_cache[row] = hit
+            return hit
+
+        inp = SearchInput(hv, scenes.bit_weights, table.fa[valid], fa_union, w_hs, w_fa, norm, fa_set,
+                          len(scenes.configs) * n_cells)
         result = plan_sensors(inp, spec.sensors.max_sensors, seconds=spec.sensors.time_limit, progress=progress)
         chosen = tuple(int(valid[r]) for r in result.chosen.rows)
     else:

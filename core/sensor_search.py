@@ -45,7 +45,9 @@ class SearchInput:
     """The valid poses' data: ``hv`` (V, H) bool human-cell bits seen; ``bit_weight`` (H,) their
     KSDF; ``fa`` (V,) KSDF-weighted FA of each pose alone (Σ over configurations); ``fa_union(list
     of rows) -> float`` the exact KSDF-weighted FA of a set; ``w_hs``, ``w_fa``; ``norm`` =
-    |P_rh|·N (eq. 20)."""
+    |P_rh|·N (eq. 20). Optionally ``fa_set(row) -> (ids, weights)``: the pose's free cells as
+    distinct integers below ``fa_size`` (configuration·N + cell) with their KSDF, which lets the
+    pair search score a union as FA(a) + FA(b) − KSDF(FA(a) ∩ FA(b)) quickly."""
 
     hv: np.ndarray
     bit_weight: np.ndarray
@@ -54,6 +56,8 @@ class SearchInput:
     w_hs: float
     w_fa: float
     norm: float
+    fa_set: object = None
+    fa_size: int = 0
 
     @property
     def total(self) -> float:
@@ -253,11 +257,13 @@ def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: 
         if fa_w > best_fa:
             best, best_fa = allc[i], fa_w
         evals += 1
-        if evals >= eval_limit:
-            if bound[order[min(evals, len(order) - 1)]] > best_fa and evals < len(order):
+        out_of_time = time.perf_counter() - limits.start > seconds
+        if evals >= eval_limit or out_of_time:
+            if evals < len(order) and bound[order[evals]] > best_fa:
                 proven = False
                 gap = inp.w_fa * (bound[order[evals]] - best_fa) / inp.norm
-                note = (note + "; " if note else "") + f"free area re-scored for {eval_limit} covers (J within {gap:.3g})"
+                why = f"the time limit {seconds:g} s" if out_of_time else f"{eval_limit} covers"
+                note = (note + "; " if note else "") + f"free area re-scored until {why} (J within {gap:.3g})"
             break
     return _result(inp, best, proven, "cover branch and bound", note), complete
 
@@ -285,18 +291,29 @@ def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0)
     order = np.lexsort((np.arange(v), -inp.fa))
     fa = inp.fa
     fa_max = float(fa[order[0]])
-    best, best_fa, evals, stopped = None, -np.inf, 0, ""
+    best, best_fa, evals, stopped, bound_left = None, -np.inf, 0, "", 0.0
     for a in order:
+        bound_left = float(fa[a] + fa_max)
         if fa[a] + fa_max <= best_fa:
             break
         missing = full & ~words[a]
         ok = np.all((words & missing) == missing, axis=1) & (fa > best_fa - fa[a])
         ok[a] = False
         partners = np.flatnonzero(ok)
+        mask_a = None
+        if inp.fa_set is not None and len(partners):
+            ids_a, w_a = inp.fa_set(int(a))
+            mask_a = np.zeros(inp.fa_size, bool)
+            mask_a[ids_a] = True
+            exact_a = float(w_a.sum())
         for b in partners[np.lexsort((partners, -fa[partners]))]:
             if fa[a] + fa[b] <= best_fa:
                 break
-            union = float(inp.fa_union([int(a), int(b)]))
+            if mask_a is not None:
+                ids_b, w_b = inp.fa_set(int(b))
+                union = exact_a + float(w_b.sum()) - float(w_b[mask_a[ids_b]].sum())
+            else:
+                union = float(inp.fa_union([int(a), int(b)]))
             evals += 1
             if union > best_fa:
                 best, best_fa = (int(a), int(b)), union
@@ -308,7 +325,8 @@ def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0)
             break
     if best is None:
         return None, not stopped
-    note = "" if not stopped else f"the pair search stopped ({stopped})"
+    gap = inp.w_fa * max(0.0, bound_left - best_fa) / inp.norm
+    note = "" if not stopped else f"the pair search stopped ({stopped}; J within {gap:.3g} of the optimum)"
     return _result(inp, best, not stopped, "pair threshold search", note), not stopped
 
 
@@ -377,7 +395,7 @@ class SearchResult:
 
 
 def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_000, node_limit: int = 200_000,
-                 eval_limit: int = 5_000, seconds: float = 120.0, progress=None) -> SearchResult:
+                 eval_limit: int = 200_000, seconds: float = 120.0, progress=None) -> SearchResult:
     """Raise the sensor count from 1 until |HS_s| = 0 in every configuration (section 5), at
     most ``max_sensors``; stop earlier when one more sensor leaves as much of the human
     shadowed as before, and then answer with the previous count's set."""

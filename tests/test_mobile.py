@@ -179,9 +179,14 @@ def _random_input(seed, v=14, h=9, cells=30):
     def union(rows):
         return float(cell_w[np.any(fa_sets[list(rows)], axis=0)].sum()) if rows else 0.0
 
+    def fa_set(row):
+        ids = np.flatnonzero(fa_sets[row])
+        return ids, cell_w[ids]
+
     w_fa = 1.0
     w_hs = 10.0 * cell_w.sum() / bit_w.min()
-    return SearchInput(hv, bit_w, fa, union, w_hs, w_fa, norm=float(cells)), fa_sets, cell_w
+    return (SearchInput(hv, bit_w, fa, union, w_hs, w_fa, norm=float(cells), fa_set=fa_set, fa_size=cells),
+            fa_sets, cell_w)
 
 
 def _brute(inp, n):
