@@ -1,0 +1,96 @@
+"""The mobile-manipulator part of the add-on (bpy module): plan a tiny mobile cell from Blender,
+sensors parented to their links ride along, the human moves on the timeline, HV/HS per frame."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bpy
+
+from .helpers import Installed
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "tests" / "data" / "mobile_tiny" / "cell.toml"
+A = Installed("camplace_addon")
+C = Installed("core")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def addon(installed_extension):
+    return installed_extension
+
+
+def _moving_cell(tmp_path: Path) -> Path:
+    """The tiny cell with a second waypoint: the platform drives 1 m in x while the mast turns 90°."""
+    text = CELL.read_text().replace('urdf = "arm.urdf"', f'urdf = "{CELL.parent / "arm.urdf"}"')
+    text = text.replace("[human]", "[[mobile.waypoints]]\ntime = 2.0\nbase = [1.0, 0.0, 0.0]\njoints_deg = [90]\n\n[human]")
+    text = text.replace("step = 1.0\n\n[[mobile.waypoints]]", "step = 2.0\n\n[[mobile.waypoints]]", 1)
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    return path
+
+
+def test_plan_from_blender_parents_sensors_to_their_links(tmp_path):
+    cell = _moving_cell(tmp_path)
+    out = tmp_path / "out"
+    assert bpy.ops.camplace.mobile_plan(filepath=str(cell), out_dir=str(out), links="platform,mast") == {"FINISHED"}
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["kind"] == "mobile" and len(doc["robot_states"]) == 2
+    scene = bpy.context.scene
+    cams = [o for o in bpy.data.objects if o.type == "CAMERA" and o.get("camplace_mobile")]
+    assert len(cams) == len(doc["sensors"]) >= 1
+    for cam, s in zip(sorted(cams, key=lambda o: o.name), doc["sensors"]):
+        link = s["mount"]["link"]
+        assert cam.parent is not None and cam.parent["camplace_link"] == link
+        # The sensor's world pose is base · link · mount at every robot state's frame.
+        fps = scene.render.fps / scene.render.fps_base
+        for t, state in enumerate(doc["robot_states"]):
+            scene.frame_set(int(scene.frame_start + round(state["time_s"] * fps)))
+            spec = C.mobile_cell.parse_mobile_cell(cell)
+            model = C.mobile.load_robot(spec.mobile, spec.base_dir)
+            q = np.radians([state["joints_deg"]])
+            base = C.mobile.base_matrix([state["base"][0], state["base"][1], np.radians(state["base"][2])])
+            mount = np.eye(4)
+            mount[:3, :3] = C.camera.quaternion_to_matrix(s["mount"]["quaternion_wxyz"])
+            mount[:3, 3] = s["mount"]["position"]
+            expected = base @ C.mobile.link_poses(model, q)[link][0] @ mount
+            np.testing.assert_allclose(np.array(cam.matrix_world), expected, atol=1e-5)
+            np.testing.assert_allclose(np.array(cam.matrix_basis.translation), s["mount"]["position"], atol=1e-6)
+    # The mast turned and the platform drove: its world pose differs between the two frames.
+    mast = next(o for o in bpy.data.objects if o.get("camplace_link") == "mast")
+    scene.frame_set(scene.frame_start)
+    first = np.array(mast.matrix_world)
+    scene.frame_set(int(scene.frame_start + round(2.0 * scene.render.fps / scene.render.fps_base)))
+    second = np.array(mast.matrix_world)
+    np.testing.assert_allclose(second[:3, 3] - first[:3, 3], [1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(second[:3, 0], [0.0, 1.0, 0.0], atol=1e-6)      # x axis turned 90° about z
+    # HV/HS of the frame's configuration, as plan.json has them.
+    result = bpy.data.objects["CamPlace Mobile result"]
+    scene.frame_set(scene.frame_start)
+    row = next(c for c in doc["configurations"] if c["robot_state"] == 0 and c["human_state"] == 0)
+    assert result["camplace_HV"] == row["HV"] and result["camplace_HS"] == row["HS"]
+
+
+def test_loading_again_replaces_only_its_own_objects(tmp_path):
+    cell = _moving_cell(tmp_path)
+    user = bpy.data.objects.new("my object", None)
+    bpy.context.scene.collection.objects.link(user)
+    out = tmp_path / "out"
+    assert bpy.ops.camplace.mobile_plan(filepath=str(cell), out_dir=str(out)) == {"FINISHED"}
+    count = len([o for o in bpy.data.objects if o.get("camplace_mobile")])
+    assert bpy.ops.camplace.mobile_load(filepath=str(out / "plan.json")) == {"FINISHED"}
+    assert len([o for o in bpy.data.objects if o.get("camplace_mobile")]) == count
+    assert "my object" in bpy.data.objects
+
+
+def test_bad_mobile_cell_is_reported_and_nothing_is_built(tmp_path):
+    bad = tmp_path / "cell.toml"
+    bad.write_text(CELL.read_text().replace("[sensors]", "[sensors]\nfov = 3"))
+    with pytest.raises(RuntimeError, match="unknown key"):
+        bpy.ops.camplace.mobile_plan(filepath=str(bad), out_dir=str(tmp_path / "out"))
+    assert not [o for o in bpy.data.objects if o.get("camplace_mobile")]
+    assert not (tmp_path / "out").exists()
