@@ -30,6 +30,13 @@ def _import_core() -> None:
     global DiskCache, load_cell, read_camera_file, write_outputs, check_output_dir
     global cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
     global builtin_optimizers, VISIBILITY_METHODS
+    if "numpy" not in sys.modules:
+        # The planner runs its own worker threads (planner.threads). A BLAS that also starts one
+        # thread per core for each small matrix product makes the two spin against each other:
+        # measured 10x slower on a loaded 2-core machine. Read by the BLAS when numpy loads, so
+        # only a fresh process is affected, and a user's own setting wins.
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
     from .cache import DiskCache
     from .cellfile import load_cell
     from .export import check_output_dir, read_camera_file, write_outputs

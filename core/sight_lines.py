@@ -227,19 +227,14 @@ def weighted_sight_lines(support: Support, table: OcclusionTable, weights, rows,
 
 def _pose_arrays(pose_sets, n_pos: int):
     """(K, C, 3) position/forward/up arrays of the pose sets and a (K, C) validity mask."""
-    k = len(pose_sets)
-    pos = np.zeros((k, n_pos, 3))
-    fwd = np.zeros((k, n_pos, 3))
-    up = np.zeros((k, n_pos, 3))
-    valid = np.zeros((k, n_pos), bool)
-    for i, poses in enumerate(pose_sets):
-        for c, p in enumerate(poses):
-            if p is not None:
-                pos[i, c] = p.position
-                fwd[i, c] = p.forward
-                up[i, c] = p.up
-                valid[i, c] = True
-    return pos, fwd, up, valid
+    zero = (0.0, 0.0, 0.0)
+    valid = np.array([[p is not None for p in poses] for poses in pose_sets], bool).reshape(len(pose_sets), n_pos)
+
+    def field(name):
+        return np.array([[getattr(p, name) if p is not None else zero for p in poses] for poses in pose_sets],
+                        float).reshape(len(pose_sets), n_pos, 3)
+
+    return field("position"), field("forward"), field("up"), valid
 
 
 def frustum_planes(model: CameraModel, forwards: np.ndarray, ups: np.ndarray, half_size: float = 0.0) -> np.ndarray:
@@ -304,15 +299,18 @@ def score_orientations_shared(cell: Workcell, support: Support, table: Occlusion
             # planes: the largest plane value is ≤ 0. float32 halves the memory traffic; values
             # within its rounding error of a plane are decided again in float64, so the result
             # is the float64 test's.
-            worst = planes32[c, 0] @ d32
+            # einsum without optimize runs its own loop, not a BLAS call: this runs in our worker
+            # threads, and a multithreaded BLAS on these small products is ten times slower on
+            # a loaded machine (its threads spin against ours).
+            worst = np.einsum("ki,in->kn", planes32[c, 0], d32, optimize=False)
             for p in range(1, 6):
-                np.maximum(worst, planes32[c, p] @ d32, out=worst)
+                np.maximum(worst, np.einsum("ki,in->kn", planes32[c, p], d32, optimize=False), out=worst)
             tol = np.float32(1e-5 * (1.0 + float(np.abs(d[:3]).max())))
             k_near, v_near = np.nonzero(np.abs(worst) <= tol)
             if len(k_near):
                 exact = np.einsum("pmi,im->pm", planes[c][:, k_near], d[:, v_near]).max(axis=0)
                 worst[k_near, v_near] = np.where(exact <= 0.0, -1.0, 1.0)
-            out[:, j] = (worst <= 0.0) @ w_rows[j, keep]
+            out[:, j] = np.einsum("kn,n->k", (worst <= 0.0).astype(np.float32), w_rows[j, keep], optimize=False)
         return rows, out
 
     with ThreadPoolExecutor(_thread_count(threads)) as pool:
