@@ -10,7 +10,7 @@ Exit codes as the core CLI: 0 success, 2 bad input (one line on stderr), 1 inter
 - ``evaluate --cameras FILE [--out DIR]``: coverage of a plan.json or JSON list of poses.
 - ``import-cell CELL.toml --save FILE.blend``: the cell as a ready Blender scene.
 - ``render --out IMAGE.png [--view auto|importance|coverage] [--resolution 1280x720] [--camera NAME]
-  [--engine auto|workbench|cycles] [--animation] [--replace]``: a presentation image
+  [--engine auto|workbench|cycles] [--frame N] [--animation] [--replace]``: a presentation image
   (``render.render_image``) or, with ``--animation``, an MP4 of the cycle (``render.render_animation``;
   PNG frames when Blender has no FFmpeg); the .blend is not changed.
 """
@@ -67,6 +67,7 @@ def _parser():
     p.add_argument("--engine", choices=render.ENGINES, default="auto",
                    help="auto (default): Workbench, or Cycles on the CPU where headless Blender has no EGL "
                         "(a server needs Mesa's EGL: Debian/Ubuntu packages libegl1 libegl-mesa0)")
+    p.add_argument("--frame", type=int, help="the frame (step of the cycle) to show (default: the file's current frame)")
     p.add_argument("--animation", action="store_true", help="render every step of the cycle into an MP4")
     p.add_argument("--replace", action="store_true", help="allow replacing an existing image CamPlace did not make")
     return ap
@@ -134,6 +135,11 @@ def cmd_import_cell(args, context):
 def cmd_render(args, context):
     size = render.parse_resolution(args.resolution or ("640x360" if args.animation else "1280x720"))
     _loaded_cell(context)   # clear errors for a missing file / workspace
+    scene = context.scene
+    if args.frame is not None:
+        if not scene.frame_start <= args.frame <= scene.frame_end:
+            raise CellError(f"--frame {args.frame}: the cycle runs over frames {scene.frame_start}…{scene.frame_end}")
+        scene.frame_set(args.frame)   # the .blend on disk is not changed
     if args.animation:
         out, kind, engine, note = render.render_animation(context, args.out, args.view, size, args.camera,
                                                           args.engine, args.replace)

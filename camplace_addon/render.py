@@ -354,7 +354,8 @@ class _Voxels:
             pick = index == i
             if not pick.any():
                 continue
-            half = self.setup.voxel_size * (0.1 + 0.25 * shade[pick])
+            # Uncovered cubes a little bigger: what the cameras miss is what the image is about.
+            half = self.setup.voxel_size * (0.1 + 0.25 * shade[pick]) * (1.25 if i == 1 and seen is not None else 1.0)
             obj = _link(self.scene, f"Voxels {i}", cube_mesh(f"{TEMP} Voxels {i}", centres[pick], half), [self.mats[i]])
             obj.color = (*rgb, alpha)
             self.objs.append(obj)
@@ -468,8 +469,8 @@ def overlay(img, setup, data, step, times, period, names, cams_2d):
     margin = int(14 * unit)
     if setup.view == "coverage":
         n = len(data.cameras)
-        title = (f"{setup.cell_name}: {n} camera{'s' if n != 1 else ''} cover {100 * data.coverage:.1f} % of the "
-                 "importance over the cycle")
+        title = (f"{setup.cell_name}: {n} camera{'s cover' if n != 1 else ' covers'} {100 * data.coverage:.1f} % "
+                 "of the importance over the cycle")
     else:
         title = f"{setup.cell_name}: where the robot can hit a person (importance)"
     present.fill_rect(img, 0, 0, cols, present.line_height(big, True) + present.line_height(small) + 2 * margin // 2 + 6,

@@ -246,16 +246,16 @@ FRUSTUM_FACES = [(0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7), (4, 5, 
 
 
 def _camera_material(i: int):
-    """The see-through colour of the i-th planned camera's frustum (made once per file)."""
+    """The colour of the i-th planned camera's frustum (made once per file)."""
     name = f"CamPlace Camera {i + 1}"
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.diffuse_color = (*camera_colour(i), 0.07)   # faint: the frustums overlap the whole cell
+    mat.diffuse_color = (*camera_colour(i), 1.0)
     return mat
 
 
 def _frustum_object(cam, i, model, lo, hi, coll):
     """A child of camera ``cam``: its view frustum from the model's near limit to its far limit
-    (or the workspace's far corner), see-through in the camera's colour; moves with the camera."""
+    (or the workspace's far corner), its edges in the camera's colour; moves with the camera."""
     depth = frustum_depth(cam.location, lo, hi, model.near, model.far)
     mesh = bpy.data.meshes.new(f"{cam.name} Frustum")
     mesh.from_pydata(frustum_vertices(model.hfov_deg, model.vfov_deg, model.near, depth), [], FRUSTUM_FACES)
@@ -265,8 +265,12 @@ def _frustum_object(cam, i, model, lo, hi, coll):
     obj["camplace_frustum"] = True
     obj.parent = cam
     obj.hide_select = True
-    obj.show_wire = True
     obj.color = (*camera_colour(i), 1.0)
+    # Edges only, as thin struts in the camera's colour: see-through faces spanning the whole cell
+    # tinted everything behind them.
+    wire = obj.modifiers.new("CamPlace Frustum Edges", "WIREFRAME")
+    wire.thickness = 0.008
+    wire.use_replace = True
     coll.objects.link(obj)
     return obj
 

@@ -36,13 +36,13 @@ MODIFIER = "CamPlace Importance Display"
 BANDS = 8
 DEFAULT_TOP_SHARE = 0.3
 # Version of the node group's layout: a file with an older group gets a new one.
-GROUP_VERSION = 1
+GROUP_VERSION = 2
 
 # (name, socket type, default, min, max, description) of the modifier's inputs after Geometry.
 INPUTS = (
     ("Top Share", "NodeSocketFloat", DEFAULT_TOP_SHARE, 0.0, 1.0,
      "Show the voxels among the most important X of all voxel-steps of the cycle (1 = all)"),
-    ("Voxel Scale", "NodeSocketFloat", 0.75, 0.05, 1.0, "Cube edge as a share of the voxel size"),
+    ("Voxel Scale", "NodeSocketFloat", 0.55, 0.05, 1.0, "Cube edge as a share of the voxel size"),
     ("Slice", "NodeSocketBool", False, None, None, "Hide the voxels on the normal's side of the slice plane"),
     ("Slice Point", "NodeSocketVector", (0.0, 0.0, 0.0), None, None, "A point of the slice plane (m)"),
     ("Slice Normal", "NodeSocketVector", (0.0, 0.0, 1.0), None, None,
@@ -54,9 +54,17 @@ INPUTS = (
 )
 
 
+# Opacity of the lowest / highest band in the viewport: low enough that the robot inside the map
+# stays visible through several layers of cubes.
+VIEW_ALPHA = (0.06, 0.6)
+
+
 def band_colours() -> np.ndarray:
-    """RGBA (BANDS, 4) of the display's material bands (band i: colour-scale positions i/B … (i+1)/B)."""
-    return importance_colours((np.arange(BANDS) + 0.5) / BANDS)
+    """RGBA (BANDS, 4) of the display's material bands (band i: colour-scale positions i/B … (i+1)/B),
+    alpha rising from VIEW_ALPHA[0] to VIEW_ALPHA[1]."""
+    rgba = importance_colours((np.arange(BANDS) + 0.5) / BANDS)
+    rgba[:, 3] = np.linspace(*VIEW_ALPHA, BANDS)
+    return rgba
 
 
 def _band_material(i: int, rgba):

@@ -17,7 +17,8 @@
 #   6. fails when a log has a Traceback or "Aborted", an image is missing, wrong-sized or blank
 # Output: $OUT_DIR (default out/render_real_check/): logs, *.blend, coverage.png, importance.png,
 # cycles_no_egl.png, cycle.mp4 (or cycle_frames/), gui_ready.json, shot.png.
-#   CELL (repository path), CAMERAS (default 2), RESOLUTION (default 960x540), TOP_SHARE (GUI),
+#   CELL (repository path), CAMERAS (default 2), RESOLUTION (default 960x540), FRAME (of the stills),
+#   TOP_SHARE (GUI),
 #   ROS_PACKAGE_PATH (passed in for URDF cells, e.g. the UR3 sample), CAMPLACE_CHROOT.
 set -euo pipefail
 
@@ -33,6 +34,7 @@ if [[ "${1:-}" != "--inside" ]]; then
     start=$(date +%s)
     CAMPLACE_CELL="${CELL:-tests/data/arm2_cell.toml}" CAMPLACE_CAMERAS="${CAMERAS:-2}" \
         CAMPLACE_RESOLUTION="${RESOLUTION:-960x540}" CAMPLACE_TOP_SHARE="${TOP_SHARE:-}" \
+        CAMPLACE_FRAME="${FRAME:+--frame $FRAME}" \
         CAMPLACE_ROS_PACKAGE_PATH="${ROS_PACKAGE_PATH:+/repo/${ROS_PACKAGE_PATH#"$REPO"/}}" \
         bc_in_chroot bash /repo/scripts/render_real_check.sh --inside "$(bc_in_repo "$BC_ZIP")" "$(bc_in_repo "$BC_OUT")"
     echo "render_real_check: OK in $(( $(date +%s) - start )) s; images in ${BC_OUT#"$REPO"/}/"
@@ -61,7 +63,7 @@ timeout 900 blender -b "$out/cell.blend" --command camplace plan --max-cameras "
 step "2/5 render coverage and importance (headless, Mesa EGL present)"
 for view in coverage importance; do
     t0=$(date +%s.%N)
-    render "$out/render_$view.log" --view "$view" --out "$out/$view.png" --resolution "$res" \
+    render "$out/render_$view.log" --view "$view" --out "$out/$view.png" --resolution "$res" $CAMPLACE_FRAME \
         || fail "render --view $view" "$out/render_$view.log"
     grep -q "image written to $out/$view.png (workbench)" "$out/render_$view.log" \
         || fail "render --view $view did not use Workbench" "$out/render_$view.log"

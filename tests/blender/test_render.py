@@ -209,6 +209,7 @@ def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
         assert math.degrees(2 * math.atan(co[4:, 0].max() / far)) == pytest.approx(model.hfov_deg, abs=1e-3)
         assert math.degrees(2 * math.atan(co[4:, 1].max() / far)) == pytest.approx(model.vfov_deg, abs=1e-3)
         assert tuple(f.data.materials[0].diffuse_color[:3]) == pytest.approx(tuple(cam.color[:3]), abs=1e-6)
+        assert [m.type for m in f.modifiers] == ["WIREFRAME"]   # coloured edges, no faces tinting the cell
     helpers = [o for o in planned.objects if o.camplace.role in ("MOUNT_VOLUME", "ACCESS_PLANE")]
     assert helpers and all(o.show_name for o in helpers)
     # A re-plan leaves no orphaned frustum behind.
