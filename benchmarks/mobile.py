@@ -122,7 +122,12 @@ def main() -> int:
         load = os.getloadavg()[0]
         cmd = [sys.executable, __file__, "--child", job] + (["--threads", str(args.threads)] if args.threads else [])
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        # As the command line does (core/cli.py): one BLAS thread, so its threads do not spin
+        # against the scan's worker threads.
+        env = dict(os.environ)
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, "1")
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
             return proc.returncode

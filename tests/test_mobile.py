@@ -322,3 +322,30 @@ def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(tmp_path / "x"),
                           "--optimizer", "exact"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--optimizer: does not apply" in bad.stderr
+
+
+def test_danger_field_as_a_classification_function():
+    from camplace.danger import classification_function
+    from camplace.grid import Grid
+    from camplace.importance import ClassificationInput, builtin_registry, register
+    from camplace.occupancy import Occupancy
+
+    grid = Grid.from_bounds((0.0, 0.0, 0.0), (1.0, 1.0, 0.2), 0.1)          # 10 x 10 x 2 voxels
+    occupied = np.zeros((1,) + grid.shape, bool)
+    occupied[0, 2, 3, 0] = True
+    velocity = np.zeros((1,) + grid.shape + (3,), np.float32)
+    velocity[0, 2, 3, 0] = (0.5, 0.0, 0.0)
+    occ = Occupancy(occupied, velocity, np.zeros(grid.shape, bool))
+    registry = register(builtin_registry(), classification_function())
+    fn = registry["danger_field"]
+    params = {"k1": 1.0, "k2": 2.0, "gamma": 1.0, "radius": 0.45}
+    field = fn.compute(ClassificationInput(grid, np.zeros(1), occ), params)
+    src = grid.centers()[2, 3, 0]
+    p = DangerParams(k1=1.0, k2=2.0, gamma=1.0)
+    # 0.3 m ahead along the velocity: 2·0.5·(1 + 1)/0.09 + 1/0.3 = 25.56
+    assert field[0, 5, 3, 0] == pytest.approx(2 * 0.5 * 2 / 0.09 + 1 / 0.3, rel=1e-5)
+    assert field[0, 2, 5, 1] == pytest.approx(danger_field(grid.centers()[2, 5, 1][None], src[None],
+                                                           np.array([[0.5, 0.0, 0.0]]), p)[0], rel=1e-5)
+    assert field[0, 2, 3, 0] == 0.0            # the hazard's own voxel
+    assert field[0, 9, 9, 0] == 0.0            # beyond the radius
+    assert fn.radius(params) == 0.45
