@@ -206,6 +206,16 @@ class _Threaded:
             context.workspace.status_text_set(None)
 
     def modal(self, context, event):
+        try:
+            return self._modal(context, event)
+        except Exception as exc:
+            # never leave a run registered (it would block every later one) or the progress shown
+            self._job.cancel()
+            self._stop_ui(context)
+            self.report({"ERROR"}, _message(exc))
+            return {"CANCELLED"}
+
+    def _modal(self, context, event):
         job = self._job
         if event.type == "ESC":
             job.cancel()
@@ -217,7 +227,7 @@ class _Threaded:
                 self.report({"WARNING"}, f"CamPlace: {self.bl_label} is running; undo once it has finished "
                                          "(Esc cancels it)")
             return {"RUNNING_MODAL"}
-        if event.type != "TIMER" or event.timer is not self._timer:
+        if event.type != "TIMER":   # any window timer: a progress update too many does no harm
             return {"PASS_THROUGH"}
         if not job.done:
             text = f"CamPlace: {job.stage} {100 * job.fraction:.0f}%  (Esc: cancel)"
@@ -279,7 +289,7 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
 
 
 class CAMPLACE_OT_compute_importance(_Threaded, bpy.types.Operator):
-    """Compute the importance voxel map and show it: one object per cycle step, visible during its frames"""
+    """Compute the importance voxel map and show it: one object following the frame (CamPlace ▸ Plan ▸ Importance Display)"""
     bl_idname = "camplace.compute_importance"
     bl_label = "Compute Importance"
     bl_options = {"REGISTER", "UNDO"}

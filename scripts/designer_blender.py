@@ -51,6 +51,11 @@ def _running():
     return [op.bl_idname for op in ops] if ops is not None else None
 
 
+def _addon_module(name):
+    """A module of the installed add-on (``bl_ext.<repository>.camplace.camplace_addon.<name>``)."""
+    return next(m for key, m in sys.modules.items() if key.endswith(f".camplace_addon.{name}"))
+
+
 def _rect(region):
     return {"x": region.x, "y": region.y, "width": region.width, "height": region.height}
 
@@ -84,11 +89,15 @@ def scene_state():
         "filepath": bpy.data.filepath,
         "is_dirty": bpy.data.is_dirty,
     }
-    for name in ("plan_status", "evaluation_kind", "evaluation_coverage", "stale", "status"):
-        if hasattr(s, name):
-            out[name] = getattr(s, name)
-    if hasattr(s, "evaluation"):
-        out["evaluation"] = [[r.camera, r.gain, r.coverage] for r in s.evaluation]
+    out["evaluation"] = [[r.camera, r.gain, r.coverage] for r in s.evaluation]
+    out["evaluation_coverage"] = s.evaluation_coverage
+    out["plan_message"] = s.plan_message
+    out["active_jobs"] = sorted(_addon_module("compute").ACTIVE_JOBS)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        out["plan_enabled"] = bool(bpy.ops.camplace.plan.poll())
+    results = _addon_module("results")
+    out["stale"] = results.stale_reasons(scene, "plan")
+    out["evaluation_stale"] = results.stale_reasons(scene, "evaluation")
     ui = next((r for r in area.regions if r.type == "UI"), None) if area else None
     out["sidebar_category"] = ui.active_panel_category if ui else None
     out["sidebar_shown"] = bool(space and space.show_region_ui)

@@ -5,9 +5,11 @@ chroot by scripts/designer_sequence.sh (its DISPLAY an Xvfb screen), with the ch
     python3 scripts/designer_sequence.py OUT_DIR CELL.toml [--only-crash] [--observe]
 
 Starts ``blender OUT_DIR/designer.blend`` (the factory scene, saved) with
-scripts/designer_blender.py, which answers requests (state, a click on a CamPlace button, an
-outliner selection); everything typed is typed with xdotool with the mouse over the 3D view, as a
-person would.  The sequence:
+scripts/designer_blender.py, which answers requests (state, an operator invoked as its button
+does, an outliner selection); everything typed is typed with xdotool with the mouse over the 3D
+view, and Compute Importance, Plan Cameras and Evaluate Selected are clicked with the mouse
+(:data:`BUTTONS`), as a person would.  Import Cell, Render and File ▸ Open are invoked with their
+file already chosen (their file browsers are not driven).  The sequence:
 
   1. N (the sidebar), a click on its CamPlace tab, screenshot 01_start.png
   2. Import Cell (the cell's objects; the untouched factory cube is gone)
@@ -132,16 +134,37 @@ class Session:
         """A CamPlace button; with ``wait`` until its modal run (if any) has finished."""
         at = BUTTONS.get(op)
         if at and not exec_ and not props:
-            self._xdo("mousemove", str(at[0]), str(at[1]))
-            time.sleep(0.4)   # hovered first, as a hand would; a move-and-click at once may miss
-            self._xdo("click", "1")
-            time.sleep(0.5)
+            before = _outcome(self.state())
+            for attempt in range(3):
+                # hovered first, and moved within the button, as a hand does: Blender activates the
+                # button under the pointer on a mouse move, and a click without one may be lost
+                self._xdo("mousemove", str(at[0] - 20), str(at[1]))
+                time.sleep(0.3)
+                self._xdo("mousemove", str(at[0]), str(at[1]))
+                time.sleep(0.4)
+                self._xdo("click", "1")
+                if self._took(op, before):
+                    break
+                print(f"designer: the click on {op} at {at} did nothing; clicking again", flush=True)
+            else:
+                raise Failed(f"3 clicks on {op} at {at} did nothing (has the sidebar layout changed?)")
             returned = ["CLICKED"]
         else:
             returned = self.ask("click", op=op, props=props, exec=exec_)["returned"]
         if wait:
             self.wait_idle(op)
         return returned
+
+    def _took(self, op, before, seconds=3.0):
+        """Whether a click started ``op`` (seen running) or changed its outcome within ``seconds``."""
+        opname = op.split(".")[0].upper() + "_OT_" + op.split(".")[1]
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            st = self.state()
+            if opname in (st["running"] or ()) or _outcome(st) != before:
+                return True
+            time.sleep(0.1)
+        return False
 
     def wait_idle(self, op):
         deadline = time.monotonic() + OP_TIMEOUT_S
@@ -180,10 +203,19 @@ class Session:
             return self.proc.wait()
 
 
-# CAMPLACE_DESIGNER_BUTTONS='{"camplace.plan": [x, y], ...}': screen positions (read off a
-# screenshot) where those buttons are clicked with the mouse instead of invoked from the driver.
-BUTTONS = json.loads(os.environ.get("CAMPLACE_DESIGNER_BUTTONS", "{}"))
+# Where the Plan panel's buttons are on the 1600 x 1000 screen (read off 01_start.png: the sidebar
+# at its default width, Blender 4.3, UI scale 1; the panels above them have a fixed height): they
+# are clicked with the mouse.  A missed click shows as a failed check of the step's result.
+# CAMPLACE_DESIGNER_BUTTONS='{"camplace.plan": [x, y], ...}' overrides them ('{}': every button
+# is invoked by the driver, as its click would).
+BUTTONS = json.loads(os.environ.get("CAMPLACE_DESIGNER_BUTTONS", json.dumps({
+    "camplace.compute_importance": [1174, 327], "camplace.plan": [1174, 347], "camplace.evaluate": [1174, 368]})))
 SOFT = []   # --observe: failed checks are collected here and the sequence goes on
+
+
+def _outcome(st):
+    """What a CamPlace run changes: results, evaluation, message, the objects."""
+    return (st["results"], st["evaluation"], st["plan_message"], sorted(st["objects"]))
 
 
 def check(cond, step, msg):
@@ -268,7 +300,11 @@ def run(out, cell, only_crash=False):
         cam = plan1[0]
         s.ask("select", names=[cam])
         s.keys("ctrl+KP_0")
-        st = s.state()
+        for _ in range(30):   # the view flies to the camera (smooth view) before it looks through it
+            st = s.state()
+            if st["view_perspective"] == "CAMERA":
+                break
+            time.sleep(0.1)
         s.record("look_through", st, scene_camera=st["scene_camera"], view=st["view_perspective"])
         check(st["scene_camera"] == cam, "look_through", f"scene camera is {st['scene_camera']!r}, not {cam!r}")
         check(st["view_perspective"] == "CAMERA", "look_through", f"view is {st['view_perspective']}")
@@ -284,7 +320,7 @@ def run(out, cell, only_crash=False):
         s.record("move", st, before=before, after=moved, stale=st.get("stale"))
         check(abs(moved[0] - before[0] - 0.25) < 1e-4 and abs(moved[1] - before[1]) < 1e-4, "move",
               f"camera at {moved}, expected {before} + (0.25, 0, 0)")
-        check(st.get("stale"), "move", "the plan is not marked stale after its camera moved")
+        check(st["stale"] == [f"camera {cam!r} moved"], "move", f"stale marks {st['stale']}, expected {cam!r} moved")
 
         # 7. Evaluate the planned cameras
         s.ask("select", names=plan1)
@@ -294,6 +330,8 @@ def run(out, cell, only_crash=False):
         check([r[0] for r in st["results"]] == plan1, "evaluate", f"plan list replaced: {st['results']}")
         check(st.get("evaluation") and len(st["evaluation"]) == len(plan1), "evaluate",
               f"no evaluation of {len(plan1)} cameras: {st.get('evaluation')}")
+        check(st["evaluation_stale"] == [] and st["stale"] == [f"camera {cam!r} moved"], "evaluate",
+              f"after Evaluate: evaluation stale {st['evaluation_stale']}, plan stale {st['stale']}")
         evaluated = st
 
         # 8. re-plan
@@ -309,6 +347,8 @@ def run(out, cell, only_crash=False):
         plan2 = role_objects(st, "RESULT_CAMERA")
         s.record("replan", st, cameras=plan2, scene_camera=st["scene_camera"], view=st["view_perspective"])
         check(plan2, "replan", "no cameras after re-planning")
+        check(st["plan_enabled"] and not st["active_jobs"], "replan",
+              f"Plan stays disabled after the run (runs registered: {st['active_jobs']})")
         check(st["scene_camera"] in st["objects"], "replan", f"scene camera {st['scene_camera']!r} is no object")
         check(st["scene_camera"] == plan2[0], "replan", f"scene camera {st['scene_camera']!r}, expected the new {plan2[0]!r}")
         s.screenshot("05_replan.png")
@@ -328,24 +368,35 @@ def run(out, cell, only_crash=False):
         check(role_objects(st, "RESULT_CAMERA") == plan1, "undo2", f"cameras {role_objects(st, 'RESULT_CAMERA')}")
         check(not st.get("evaluation"), "undo2", f"the evaluation is still there: {st.get('evaluation')}")
         check(st["objects"][cam]["location"] == moved, "undo2", "the move was undone too")
+        check(st["stale"] == [f"camera {cam!r} moved"], "undo2", f"stale marks {st['stale']}")
         s.keys("Home")   # and the viewport still draws
         s.screenshot("06_undo2.png")
+        for a, b in (("02_importance.png", "03_plan.png"), ("05_replan.png", "06_undo2.png")):
+            diff = images_differ(os.path.join(out, a), os.path.join(out, b))
+            check(diff > 0.001, "screenshots", f"{a} and {b} differ in only {100 * diff:.3f} % of pixels")
         after_undo = st
         if only_crash:
             return s.steps
 
         # 10. render both views; the .blend must stay what it is
         s.keys("ctrl+s", pause=1.5)
+        for _ in range(50):   # written once the state says so (not dirty), then left alone
+            if not s.state()["is_dirty"]:
+                break
+            time.sleep(0.1)
+        check(not s.state()["is_dirty"], "save", "Ctrl+S did not save the file")
+        time.sleep(1.0)
         saved = md5(blend)
         images = {}
         for view in ("importance", "coverage"):
             path = os.path.join(out, f"render_{view}.png")
             if os.path.exists(path):
                 os.remove(path)
-            s.click("camplace.render", exec_=False, view=view, filepath=path)
+            # as after its file browser was answered with this name (the browser itself: bpy tests)
+            s.click("camplace.render", exec_=True, view=view, filepath=path)
             check(os.path.exists(path), "render", f"no image {path}")
             images[view] = path
-        check(md5(blend) == saved, "render", "the .blend changed on Render")
+        check(md5(blend) == saved, "render", f"the .blend changed on Render (mtime {os.path.getmtime(blend)})")
         diff = images_differ(images["importance"], images["coverage"])
         st = s.state()
         s.record("render", st, images=images, differing_pixels=diff)
