@@ -62,7 +62,7 @@ ENGINES = ("auto", "workbench", "cycles")
 _RENDER_ATTRS = ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
                  "pixel_aspect_y", "filepath", "film_transparent", "use_file_extension", "fps", "fps_base")
 _SHADING_ATTRS = ("light", "color_type", "show_object_outline", "show_cavity", "show_shadows")
-_KINDS = ("objects", "meshes", "cameras", "materials", "images", "scenes", "worlds")
+_KINDS = ("objects", "meshes", "cameras", "materials", "images", "scenes", "worlds", "lights")
 EGL_LIBRARY = "libEGL.so.1"
 PNG_SIGNATURE = present.PNG_SIGNATURE
 TEMP = "CamPlace Render"
@@ -546,6 +546,7 @@ def _save_state(scene):
         if hasattr(scene, "cycles") else None,
         "camera": scene.camera, "frame": (scene.frame_current, scene.frame_subframe),
         "view": {a: getattr(scene.view_settings, a) for a in ("view_transform", "look", "exposure", "gamma")},
+        "world": scene.world,
     }
     if hasattr(r.image_settings, "media_type"):   # Blender 5
         state["image"] = {"media_type": r.image_settings.media_type, **state["image"]}
@@ -565,7 +566,29 @@ def _restore_state(scene, state):
     if state["cycles"] is not None:
         scene.cycles.device, scene.cycles.samples, scene.cycles.use_denoising = state["cycles"]
     scene.camera = state["camera"]
+    scene.world = state["world"]
     scene.frame_set(state["frame"][0], subframe=state["frame"][1])
+
+
+def _cycles_lighting(scene, lo, hi):
+    """Cycles sees only real lights: a temporary even grey world and a sun from the front right
+    above (a cell imported into an empty file has neither; Workbench needs none)."""
+    world = bpy.data.worlds.new(f"{TEMP} World")
+    world.color = (0.5, 0.5, 0.5)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        world.use_nodes = True
+    bg = next((n for n in world.node_tree.nodes if n.type == "BACKGROUND"), None)
+    if bg is not None:
+        bg.inputs["Color"].default_value = (0.45, 0.45, 0.47, 1.0)
+        bg.inputs["Strength"].default_value = 1.0
+    scene.world = world
+    sun = bpy.data.lights.new(f"{TEMP} Sun", "SUN")
+    sun.energy = 3.0
+    obj = bpy.data.objects.new(f"{TEMP} Sun", sun)
+    obj.rotation_euler = (math.radians(40), math.radians(15), math.radians(30))
+    scene.collection.objects.link(obj)
 
 
 def _has_denoiser() -> bool:
@@ -627,6 +650,8 @@ def render_setup(context, setup: RenderSetup, data: ViewData):
             scene.camera = bpy.data.objects[setup.camera_name]
         else:
             scene.camera = framing_camera(scene, *_framing_bounds(scene, cams), setup.resolution[0] / setup.resolution[1])
+        if setup.engine == "CYCLES":
+            _cycles_lighting(scene, lo, hi)
         vox = _Voxels(scene, setup)
         names = [c.name for c in cams]
         written = []

@@ -6,7 +6,9 @@ point attributes ``step`` (int), ``shade`` (√(k / peak), the colour-scale posi
 :func:`colours.importance_shade`) and ``rank`` (the share of all voxel-steps at least as important,
 :func:`colours.top_share_rank`).  The geometry-nodes modifier "CamPlace Importance Display" keeps
 the points of the frame's step (Scene Time → step), drops those outside the chosen top share and,
-optionally, those beyond a slice plane, and puts a cube on each; the cubes get one of
+optionally, those beyond a slice plane, and puts a cube on each (30 … 100 % of Voxel Scale, by
+importance: importance is zero inside the robot, so its surface is wrapped in the most important
+voxels, and the gaps between the smaller ones keep it in sight); the cubes get one of
 :data:`BANDS` materials of the importance ramp, their opacity rising with importance (so the
 robot stays visible through the many low-importance voxels, in Solid view and in renders).
 
@@ -36,13 +38,14 @@ MODIFIER = "CamPlace Importance Display"
 BANDS = 8
 DEFAULT_TOP_SHARE = 0.3
 # Version of the node group's layout: a file with an older group gets a new one.
-GROUP_VERSION = 2
+GROUP_VERSION = 3
 
 # (name, socket type, default, min, max, description) of the modifier's inputs after Geometry.
 INPUTS = (
     ("Top Share", "NodeSocketFloat", DEFAULT_TOP_SHARE, 0.0, 1.0,
      "Show the voxels among the most important X of all voxel-steps of the cycle (1 = all)"),
-    ("Voxel Scale", "NodeSocketFloat", 0.55, 0.05, 1.0, "Cube edge as a share of the voxel size"),
+    ("Voxel Scale", "NodeSocketFloat", 0.7, 0.05, 1.0,
+     "Edge of the most important cubes as a share of the voxel size (the least important: 30 % of it)"),
     ("Slice", "NodeSocketBool", False, None, None, "Hide the voxels on the normal's side of the slice plane"),
     ("Slice Point", "NodeSocketVector", (0.0, 0.0, 0.0), None, None, "A point of the slice plane (m)"),
     ("Slice Normal", "NodeSocketVector", (0.0, 0.0, 1.0), None, None,
@@ -56,7 +59,7 @@ INPUTS = (
 
 # Opacity of the lowest / highest band in the viewport: low enough that the robot inside the map
 # stays visible through several layers of cubes.
-VIEW_ALPHA = (0.06, 0.6)
+VIEW_ALPHA = (0.15, 0.75)
 
 
 def band_colours() -> np.ndarray:
@@ -172,6 +175,9 @@ def _group():
     inst = _node(nodes, "GeometryNodeInstanceOnPoints", 550, 50)
     links.new(delete.outputs[0], inst.inputs["Points"])
     links.new(cube.outputs[0], inst.inputs["Instance"])
+    # Cube size 30 … 100 % of Voxel Scale, rising with importance: the gaps between the many
+    # small low-importance cubes keep the robot in sight.
+    links.new(_math(nodes, links, "MULTIPLY_ADD", attr("shade", -150), 0.7, 400, -300, c=0.3), inst.inputs["Scale"])
     geo = _node(nodes, "GeometryNodeRealizeInstances", 700, 50).outputs[0]
     links.new(inst.outputs["Instances"], geo.node.inputs[0])
     # Material band of each cube from its (propagated) shade attribute.

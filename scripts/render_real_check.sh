@@ -18,7 +18,7 @@
 # Output: $OUT_DIR (default out/render_real_check/): logs, *.blend, coverage.png, importance.png,
 # cycles_no_egl.png, cycle.mp4 (or cycle_frames/), gui_ready.json, shot.png.
 #   CELL (repository path), CAMERAS (default 2), RESOLUTION (default 960x540), FRAME (of the stills),
-#   TOP_SHARE (GUI),
+#   TOP_SHARE (GUI), ONLY_GUI=1 (steps 1 and 5 only: for the docs' screenshot),
 #   ROS_PACKAGE_PATH (passed in for URDF cells, e.g. the UR3 sample), CAMPLACE_CHROOT.
 set -euo pipefail
 
@@ -34,7 +34,7 @@ if [[ "${1:-}" != "--inside" ]]; then
     start=$(date +%s)
     CAMPLACE_CELL="${CELL:-tests/data/arm2_cell.toml}" CAMPLACE_CAMERAS="${CAMERAS:-2}" \
         CAMPLACE_RESOLUTION="${RESOLUTION:-960x540}" CAMPLACE_TOP_SHARE="${TOP_SHARE:-}" \
-        CAMPLACE_FRAME="${FRAME:+--frame $FRAME}" \
+        CAMPLACE_FRAME="${FRAME:+--frame $FRAME}" CAMPLACE_ONLY_GUI="${ONLY_GUI:-}" \
         CAMPLACE_ROS_PACKAGE_PATH="${ROS_PACKAGE_PATH:+/repo/${ROS_PACKAGE_PATH#"$REPO"/}}" \
         bc_in_chroot bash /repo/scripts/render_real_check.sh --inside "$(bc_in_repo "$BC_ZIP")" "$(bc_in_repo "$BC_OUT")"
     echo "render_real_check: OK in $(( $(date +%s) - start )) s; images in ${BC_OUT#"$REPO"/}/"
@@ -60,6 +60,7 @@ ROS_PACKAGE_PATH="$CAMPLACE_ROS_PACKAGE_PATH" timeout 300 blender -b --command c
 timeout 900 blender -b "$out/cell.blend" --command camplace plan --max-cameras "$CAMPLACE_CAMERAS" --out "$out/plan" \
     --save "$out/planned.blend" >"$out/plan.log" 2>&1 || fail "plan" "$out/plan.log"
 
+if [[ -z "${CAMPLACE_ONLY_GUI:-}" ]]; then
 step "2/5 render coverage and importance (headless, Mesa EGL present)"
 for view in coverage importance; do
     t0=$(date +%s.%N)
@@ -86,7 +87,7 @@ no_egl() {  # no_egl LOG ARGS...: render with libEGL hidden; prints the exit sta
     echo $?
     set -e
 }
-rc=$(no_egl "$out/render_no_egl.log" --view coverage --out "$out/cycles_no_egl.png" --resolution "$res")
+rc=$(no_egl "$out/render_no_egl.log" --view coverage --out "$out/cycles_no_egl.png" --resolution "$res" $CAMPLACE_FRAME)
 [[ "$rc" == 0 ]] || fail "render without EGL exited with $rc" "$out/render_no_egl.log"
 grep -q "(cycles)" "$out/render_no_egl.log" || fail "render without EGL did not use Cycles" "$out/render_no_egl.log"
 grep -q "libegl1 libegl-mesa0" "$out/render_no_egl.log" || fail "no note on the missing EGL" "$out/render_no_egl.log"
@@ -102,6 +103,8 @@ render "$out/render_animation.log" --animation --out "$out/cycle.mp4" --resoluti
     || fail "render --animation" "$out/render_animation.log"
 step "   $(grep 'written to' "$out/render_animation.log")"
 [[ -s "$out/cycle.mp4" || -d "$out/cycle_frames" ]] || fail "no animation written" "$out/render_animation.log"
+
+fi   # CAMPLACE_ONLY_GUI
 
 step "5/5 GUI under Xvfb :$DISPLAY_NUM: Compute Importance, Solid view, the CamPlace tab"
 bc_xvfb "$DISPLAY_NUM" 1600x1000 "$out/xvfb.log"

@@ -102,11 +102,12 @@ def set_view():
     r3d.view_rotation = Euler([math.radians(a) for a in VIEW_EULER_DEG], "XYZ").to_quaternion()
     for o in bpy.context.view_layer.objects:
         o.select_set(False)
-    for o in workspace + cams:
+    for o in workspace:
         o.select_set(True)
-    bpy.context.view_layer.objects.active = (workspace + cams)[0]
+    bpy.context.view_layer.objects.active = workspace[0]
     with bpy.context.temp_override(window=win, area=area, region=region):
         bpy.ops.view3d.view_selected()
+    r3d.view_distance *= 1.15
     for o in workspace + cams:
         o.select_set(False)
     space.show_region_ui = True

@@ -273,13 +273,16 @@ def test_choose_engine_without_egl():
 
 
 def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
+    """Also lit in a file without lights or world (as import-cell makes it): Cycles needs them."""
+    bpy.data.objects.remove(bpy.data.objects["Light"])
+    planned.world = None
     out = tmp_path / "cycles.png"
     before = _scene_state(planned)
     path, engine, note = A.render.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
     assert engine == "CYCLES" and note == ""
     green, red = _green_red(_pixels(out)[1])
     assert green > 50 and red == 0
-    assert _scene_state(planned) == before
+    assert _scene_state(planned) == before and planned.world is None
 
 
 # --------------------------------------------------------------------------------------------
