@@ -60,7 +60,6 @@ class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
     bl_idname = "CAMPLACE_PT_settings"
     bl_label = "Settings"
     bl_parent_id = "CAMPLACE_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         self.layout.label(text="Importance, camera and planner", icon="PREFERENCES")

@@ -184,13 +184,19 @@ _blender-real-addon-check: blender-chroot extension
 
 # The docs' pictures: the only target that writes into docs/images/ (tests write to out/).
 # Root only; needs .venv (example-robot-data for the UR3 cell), which the top-level Makefile adds.
+# blender_gui.png (the README's picture) is a planned cell from the designer's sequence; the
+# blender_designer_before_*.png pictures were taken once with the add-on of commit 6cca100 (before
+# issue 10) and are not remade here.
 docs-images: blender-chroot extension
-	OUT_DIR=$(DOCS_IMAGES_OUT)/gui $(CAMPLACE_ROOT)/scripts/real_blender_check.sh $(EXT_LINUX_ZIP)
+	OUT_DIR=$(DOCS_IMAGES_OUT)/designer $(CAMPLACE_ROOT)/scripts/designer_sequence.sh $(EXT_LINUX_ZIP)
 	OUT_DIR=$(DOCS_IMAGES_OUT)/ur3 $(CAMPLACE_ROOT)/scripts/ur3_gui_screenshot.sh $(EXT_LINUX_ZIP)
 	mkdir -p $(CAMPLACE_ROOT)/docs/images
-	cp $(DOCS_IMAGES_OUT)/gui/shot.png $(CAMPLACE_ROOT)/docs/images/blender_gui.png
+	cp $(DOCS_IMAGES_OUT)/designer/04_look_through.png $(CAMPLACE_ROOT)/docs/images/blender_gui.png
+	cp $(DOCS_IMAGES_OUT)/designer/05_replan.png $(CAMPLACE_ROOT)/docs/images/blender_designer_after_replan.png
+	cp $(DOCS_IMAGES_OUT)/designer/06_undo2.png $(CAMPLACE_ROOT)/docs/images/blender_designer_after_undo.png
+	cp $(DOCS_IMAGES_OUT)/designer/07_settings.png $(CAMPLACE_ROOT)/docs/images/blender_designer_after_settings.png
 	cp $(DOCS_IMAGES_OUT)/ur3/shot.png $(CAMPLACE_ROOT)/docs/images/blender_ur3_plan.png
-	@echo "docs-images: docs/images/blender_gui.png, docs/images/blender_ur3_plan.png"
+	@echo "docs-images: docs/images/blender_gui.png, blender_designer_after_*.png, blender_ur3_plan.png"
 
 clean-blender:
 	rm -rf $(EXT_DIST)

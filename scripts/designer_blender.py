@@ -53,7 +53,7 @@ def _running():
 
 def _addon_module(name):
     """A module of the installed add-on (``bl_ext.<repository>.camplace.camplace_addon.<name>``)."""
-    return next(m for key, m in sys.modules.items() if key.endswith(f".camplace_addon.{name}"))
+    return next((m for key, m in sys.modules.items() if key.endswith(f".camplace_addon.{name}")), None)
 
 
 def _rect(region):
@@ -89,15 +89,17 @@ def scene_state():
         "filepath": bpy.data.filepath,
         "is_dirty": bpy.data.is_dirty,
     }
-    out["evaluation"] = [[r.camera, r.gain, r.coverage] for r in s.evaluation]
-    out["evaluation_coverage"] = s.evaluation_coverage
-    out["plan_message"] = s.plan_message
-    out["active_jobs"] = sorted(_addon_module("compute").ACTIVE_JOBS)
+    # (an add-on older than issue 10's has no evaluation list, stale marks or run registry: the
+    # sequence can still show how far it gets, with --observe)
+    out["evaluation"] = [[r.camera, r.gain, r.coverage] for r in getattr(s, "evaluation", ())]
+    out["evaluation_coverage"] = getattr(s, "evaluation_coverage", None)
+    out["plan_message"] = getattr(s, "plan_message", None)
+    out["active_jobs"] = sorted(getattr(_addon_module("compute"), "ACTIVE_JOBS", ()))
     with bpy.context.temp_override(window=win, area=area, region=region):
         out["plan_enabled"] = bool(bpy.ops.camplace.plan.poll())
     results = _addon_module("results")
-    out["stale"] = results.stale_reasons(scene, "plan")
-    out["evaluation_stale"] = results.stale_reasons(scene, "evaluation")
+    out["stale"] = results.stale_reasons(scene, "plan") if results else None
+    out["evaluation_stale"] = results.stale_reasons(scene, "evaluation") if results else None
     ui = next((r for r in area.regions if r.type == "UI"), None) if area else None
     out["sidebar_category"] = ui.active_panel_category if ui else None
     out["sidebar_shown"] = bool(space and space.show_region_ui)

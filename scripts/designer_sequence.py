@@ -308,6 +308,7 @@ def run(out, cell, only_crash=False):
         s.record("look_through", st, scene_camera=st["scene_camera"], view=st["view_perspective"])
         check(st["scene_camera"] == cam, "look_through", f"scene camera is {st['scene_camera']!r}, not {cam!r}")
         check(st["view_perspective"] == "CAMERA", "look_through", f"view is {st['view_perspective']}")
+        time.sleep(1.0)   # the header and overlays follow the view a redraw later
         s.screenshot("04_look_through.png")
 
         # 6. move it: G X 0.25 Return
@@ -371,6 +372,16 @@ def run(out, cell, only_crash=False):
         check(st["stale"] == [f"camera {cam!r} moved"], "undo2", f"stale marks {st['stale']}")
         s.keys("Home")   # and the viewport still draws
         s.screenshot("06_undo2.png")
+        ui = s.geometry["sidebar"]   # scrolled down to the settings, as a person reads them
+        s._xdo("mousemove", str(ui["x"] + ui["width"] // 2), str(s.geometry["window"]["height"] - ui["y"] - ui["height"] // 2))
+        for _ in range(25):
+            s._xdo("click", "5")
+            time.sleep(0.05)
+        time.sleep(0.8)
+        s.screenshot("07_settings.png")
+        for _ in range(25):
+            s._xdo("click", "4")
+            time.sleep(0.05)
         for a, b in (("02_importance.png", "03_plan.png"), ("05_replan.png", "06_undo2.png")):
             diff = images_differ(os.path.join(out, a), os.path.join(out, b))
             check(diff > 0.001, "screenshots", f"{a} and {b} differ in only {100 * diff:.3f} % of pixels")
