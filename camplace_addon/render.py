@@ -332,7 +332,7 @@ class _Voxels:
         self.scene, self.setup, self.objs = scene, setup, []
         if setup.view == "importance":
             # Bolder than the viewport's bands: a still image has no orbiting to see through the map.
-            self.colours = [(tuple(rgba[:3]), 0.25 + 0.7 * float(i) / (voxels.BANDS - 1))
+            self.colours = [(tuple(rgba[:3]), 0.35 + 0.65 * float(i) / (voxels.BANDS - 1))
                             for i, rgba in enumerate(voxels.band_colours())]
         else:
             self.colours = [(COVERED, 0.5), (UNCOVERED, 0.9)]
@@ -355,7 +355,7 @@ class _Voxels:
             if not pick.any():
                 continue
             # Uncovered cubes a little bigger: what the cameras miss is what the image is about.
-            half = self.setup.voxel_size * (0.1 + 0.25 * shade[pick]) * (1.25 if i == 1 and seen is not None else 1.0)
+            half = self.setup.voxel_size * (0.1 + 0.28 * shade[pick]) * (1.25 if i == 1 and seen is not None else 1.0)
             obj = _link(self.scene, f"Voxels {i}", cube_mesh(f"{TEMP} Voxels {i}", centres[pick], half), [self.mats[i]])
             obj.color = (*rgb, alpha)
             self.objs.append(obj)
