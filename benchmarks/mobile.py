@@ -67,7 +67,6 @@ def _scaling(threads: int | None) -> dict:
     from dataclasses import replace
 
     import numpy as np
-
     from camplace.human_visibility import scan
     from camplace.mobile_cell import parse_mobile_cell
     from camplace.mobile_plan import prepare_world, with_candidates
@@ -127,7 +126,7 @@ def main() -> int:
         env = dict(os.environ)
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             env.setdefault(var, "1")
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        proc = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
             return proc.returncode

@@ -24,9 +24,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 import bpy
+import numpy as np
 from bpy.props import StringProperty
 from mathutils import Matrix, Quaternion
 

@@ -23,7 +23,7 @@ its own direction falls in (its pixel), so the per-cell work is done once per po
 per-orientation work is a sum over that orientation's bins. Human cells get one exact ray each
 (from F_c to the cell centre) instead of their bin's ray, so no human cell at a silhouette is
 missed by bin quantisation. The human's depth map H_DM for the free area is cast only in the
-bins the human's bounding box can cover.
+bins the human's bounding box can cover that hold a free cell at least as deep as the box.
 """
 
 from __future__ import annotations
@@ -217,8 +217,8 @@ def first_hits(scene, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         t = scene.scene.run(np.ascontiguousarray(origins), np.ascontiguousarray(dirs, dtype=np.float32),
                             query="DISTANCE")
         return np.where(t > 1e36, MISS, t).astype(np.float32)
-    tri, ray, loc = scene.intersector.intersects_id(np.asarray(origins, float), np.asarray(dirs, float),
-                                                    multiple_hits=False, return_locations=True)
+    _, ray, loc = scene.intersector.intersects_id(np.asarray(origins, float), np.asarray(dirs, float),
+                                                  multiple_hits=False, return_locations=True)
     out = np.full(n, MISS, np.float32)
     if len(ray):
         out[ray] = np.linalg.norm(loc - np.asarray(origin, float), axis=1)
@@ -386,6 +386,10 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
         free = (~st0.occupied) & (depth >= scenes.near) & (depth < scenes.far) & (depth < t_env[mapping.bins])
         # Every configuration of the group adds its state's KSDF over the same free cells.
         fa_bins += np.bincount(mapping.bins, weights=np.where(free, scenes.group_weights[g], 0.0), minlength=n_bins)
+        # The deepest free cell of each bin: a bin of the human's box is cast only if a free
+        # cell lies at least as deep as the box's nearest point (else nothing hides behind it).
+        deepest = np.full(n_bins, -np.inf, np.float32)
+        np.maximum.at(deepest, mapping.bins[free], depth[free])
         order = start = None
         if len(cfg_ids) >= 4:
             # Cells sorted by bin once, so each configuration touches only the cells behind it.
@@ -402,6 +406,9 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             dh = np.sqrt(np.einsum("ij,ij->i", v, v))
             hdirs = (v / dh[:, None]).astype(np.float32)
             sil = box_bins((cfg.corners - origin) @ rot, scenes.resolution)
+            lo, hi = cfg.corners.min(axis=0), cfg.corners.max(axis=0)
+            near = float(np.linalg.norm(np.maximum(np.maximum(lo - origin, 0.0), origin - hi)))
+            sil = sil[deepest[sil] >= near]
             t_all = first_hits(cfg.scene, origin, np.concatenate([hdirs, rotate(scenes.directions[sil], rot)]))
             nh = len(hdirs)
             t_h, t_sil = t_all[:nh], t_all[nh:]
@@ -619,7 +626,7 @@ def set_summary(scenes: Scenes, sets: list, w_hs: float, w_fa: float) -> dict:
         hs_w = float(cfg.weights[~seen].sum())
         fa_w = float(st.ksdf[fa].sum())
         cost += w_hs * hs_w - w_fa * fa_w
-        rows.append({"robot_state": cfg.robot, "human_state": cfg.human, "H": int(len(cfg.cells)),
+        rows.append({"robot_state": cfg.robot, "human_state": cfg.human, "H": len(cfg.cells),
                      "HV": int(seen.sum()), "HS": int((~seen).sum()), "FA": int(fa.sum()),
                      "HS_ksdf": hs_w, "FA_ksdf": fa_w})
     norm = max(1, len(scenes.configs)) * n

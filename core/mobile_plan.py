@@ -53,7 +53,14 @@ def prepare_world(spec, progress=None, engine=None) -> World:
     from .danger import danger_fields
     from .human import body, human_cells, human_states, mesh, to_frame
     from .human_visibility import ConfigData, RobotStateData, Scenes, corners_of
-    from .mobile import hazard_samples, link_poses, load_robot, robot_mesh_at, robot_states, world_to_robot
+    from .mobile import (
+        hazard_samples,
+        link_poses,
+        load_robot,
+        robot_mesh_at,
+        robot_states,
+        world_to_robot,
+    )
     from .occupancy import static_occupancy
     from .rays import RayEngine
     from .transforms import apply
@@ -352,7 +359,6 @@ def _search_entry(s) -> dict:
 
 
 def _common(run: MobileRun, fmt: str) -> dict:
-    from .export import versions
 
     spec = run.world.spec
     sc = run.scenes

@@ -29,7 +29,6 @@ The search (the paper enumerates every n-subset of P_valid, eq. 22):
 
 from __future__ import annotations
 
-import heapq
 import itertools
 import math
 import time
@@ -204,7 +203,7 @@ def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: 
     Returns (SensorSet or None, complete: bool): None with complete=True proves no n-set sees
     every human cell; complete=False means a limit stopped the search first.
     """
-    v, h = inp.hv.shape
+    h = inp.hv.shape[1]
     if h == 0 or uncoverable_bits(inp).any():
         return None, True
     limits = _Limits(node_limit, seconds)

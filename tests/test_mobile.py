@@ -4,10 +4,8 @@ their link, a hidden human, the cell file's refusals and the command line."""
 
 from __future__ import annotations
 
-import copy
 import itertools
 import json
-import math
 import subprocess
 import sys
 import tomllib
@@ -15,13 +13,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from camplace.danger import DangerParams, check_danger, danger_field, thin_points
 from camplace.errors import CellError
-from camplace.human_visibility import (bundle_directions, direction_bins, box_bins, pose_sets, set_summary)
+from camplace.human_visibility import (
+    box_bins,
+    bundle_directions,
+    direction_bins,
+    pose_sets,
+    set_summary,
+)
 from camplace.mobile_cell import parse_mobile_cell, parse_mobile_data
-from camplace.sensor_search import (SearchInput, best_partial, check_weights, exhaustive, full_cover, greedy,
-                                    pair_cover, plan_sensors)
+from camplace.sensor_search import (
+    SearchInput,
+    best_partial,
+    check_weights,
+    exhaustive,
+    full_cover,
+    greedy,
+    pair_cover,
+    plan_sensors,
+)
 
 TINY = Path(__file__).parent / "data" / "mobile_tiny" / "cell.toml"
 
@@ -111,7 +122,7 @@ def _looking(forward, up=(0.0, 0.0, 1.0)):
 
 
 def test_one_and_two_sensors_cell_sets(tiny):
-    spec, world = tiny
+    _, world = tiny
     front = ("platform", (0.42, 0.0, 0.9 - 0.6 + 0.6), _looking((1.0, 0.0, 0.0)))   # above the platform, towards the human
     back = ("platform", (-0.42, 0.0, 0.3), _looking((-1.0, 0.0, 0.0)))              # on the back face, away from it
     scenes, poses = _sensor_scenes(world, [front, back])
@@ -302,7 +313,7 @@ def test_too_small_w_hs_is_refused():
 def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(out), "--quiet"],
-                         capture_output=True, text=True, timeout=300)
+                         check=False, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     doc = json.loads((out / "plan.json").read_text())
     assert doc["format"] == "camplace-mobile-plan/1" and doc["full_visibility"]
@@ -314,13 +325,13 @@ def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
     assert row["HS"] == 0 and row["HV"] == row["H"] > 0 and row["FA"] > 0
     ev_out = tmp_path / "ev"
     ev = subprocess.run([sys.executable, "-m", "camplace", "evaluate", str(TINY), "--cameras", str(out / "plan.json"),
-                         "--out", str(ev_out), "--quiet"], capture_output=True, text=True, timeout=300)
+                         "--out", str(ev_out), "--quiet"], check=False, capture_output=True, text=True, timeout=300)
     assert ev.returncode == 0, ev.stderr
     evdoc = json.loads((ev_out / "evaluation.json").read_text())
     assert evdoc["configurations"] == doc["configurations"]
     assert evdoc["cost"] == pytest.approx(doc["cost"], rel=1e-9)
     bad = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(tmp_path / "x"),
-                          "--optimizer", "exact"], capture_output=True, text=True, timeout=120)
+                          "--optimizer", "exact"], check=False, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--optimizer: does not apply" in bad.stderr
 
 

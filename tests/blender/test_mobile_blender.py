@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import bpy
 import numpy as np
 import pytest
-
-import bpy
 
 from .helpers import Installed
 
