@@ -618,9 +618,10 @@ def _render_still(scene, engine, path):
     bpy.ops.render.render(write_still=True)
 
 
-def render_setup(context, setup: RenderSetup, data: ViewData):
+def render_setup(context, setup: RenderSetup, data: ViewData, on_frame=None):
     """Render a prepared setup with its computed ``data`` (main thread); everything is restored.
-    Returns the path written (for an animation without FFmpeg: the folder of frames)."""
+    ``on_frame(done, total)`` is called after each rendered step. Returns the path written (for
+    an animation without FFmpeg: the folder of frames)."""
     scene = context.scene
     ws = extract.workspace_object(scene)
     before = {kind: set(getattr(bpy.data, kind).keys()) for kind in _KINDS}
@@ -676,6 +677,8 @@ def render_setup(context, setup: RenderSetup, data: ViewData):
             out = os.path.join(frame_dir, f"frame_{t + 1:04d}.png") if frame_dir else setup.path
             present.write_png(out, img, f"{setup.view}, step {t + 1}")
             written.append(out)
+            if on_frame is not None:
+                on_frame(len(written), len(setup.steps))
     finally:
         for o in hidden:
             o.hide_render = False
@@ -808,7 +811,12 @@ class _RenderOperator(_Threaded, ExportHelper):
 
     def write(self, context, result):
         setup, data = result
-        path = render_setup(context, setup, data)
+        wm = context.window_manager
+        wm.progress_begin(0, len(setup.steps))   # the renders run here, on the main thread
+        try:
+            path = render_setup(context, setup, data, lambda done, total: wm.progress_update(done))
+        finally:
+            wm.progress_end()
         if setup.note:
             self.report({"WARNING"}, f"CamPlace: {setup.note}")
         self.report({"INFO"}, f"CamPlace: {setup.view} {'animation' if setup.animation else 'image'} written to {path}")
