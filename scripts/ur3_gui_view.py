@@ -5,8 +5,8 @@
 
 In the running GUI (all from bpy.app.timers callbacks): computes the importance map with the
 add-on's modal operator (``INVOKE_DEFAULT`` with a window/area override, as the Plan panel's
-button does) and waits for it, goes to a frame in the middle of the cycle, sets Solid shading with
-attribute colours (the importance voxels' colour attribute), enlarges the planned cameras' icons,
+button does) and waits for it, goes to a frame in the middle of the cycle, sets Solid shading (the
+importance display's material colours), enlarges the planned cameras' icons,
 frames the workspace and cameras from the front-left above, opens the sidebar on the "CamPlace"
 tab (simulated Ctrl+Tab, as scripts/blender_gui_probe.py), lets it redraw, prints
 ``UR3_GUI_READY`` and writes READY_FLAG, then waits for DONE_FLAG (screenshot taken) and quits.
@@ -110,20 +110,11 @@ def set_view():
         if obj is not None and role(obj) == "NONE":
             obj.hide_set(True)
             state["hidden"].append(name)
-    for obj in importance_objects():   # Solid view, Attribute colour: the active colour attribute
-        attrs = obj.data.color_attributes
-        if "importance" in attrs:
-            attrs.active_color = attrs["importance"]
-
     win, area, region = view3d()
     space = area.spaces.active
+    # Solid view with its default Material colours: the importance display's see-through bands
     space.shading.type = "SOLID"
-    # the importance voxels' colour attribute: "Attribute" (Blender 4.x calls it VERTEX)
-    kinds = space.shading.bl_rna.properties["color_type"].enum_items.keys()
-    space.shading.color_type = "ATTRIBUTE" if "ATTRIBUTE" in kinds else "VERTEX"
     space.overlay.show_relationship_lines = False
-    space.shading.show_xray = True   # the outer voxels are the faint ones: see through to the robot
-    space.shading.xray_alpha = 0.6
     r3d = space.region_3d
     r3d.view_perspective = "PERSP"
     r3d.view_rotation = Euler([math.radians(a) for a in VIEW_EULER_DEG], "XYZ").to_quaternion()
