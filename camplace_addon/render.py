@@ -499,7 +499,7 @@ def overlay(img, setup, data, step, times, period, names, cams_2d):
     else:
         lh = present.line_height(text)
         h = int(rows * 0.32)
-        x1, y1 = present.legend_box(img, x_leg, y_leg, "Importance", [(None, "")] * int(h / (lh + 2) + 2)
+        _, y1 = present.legend_box(img, x_leg, y_leg, "Importance", [(None, "")] * int(h / (lh + 2) + 2)
                                     + [(None, "bigger, darker = more important")], text, width)
         band = np.array([present.srgb(c[:3]) for c in importance_colours(np.linspace(0, 1, 32))])
         present.colour_bar(img, x_leg + lh // 2, y_leg + lh + lh // 2 + 4, int(lh * 1.1), h, band,

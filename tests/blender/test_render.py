@@ -279,6 +279,7 @@ def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
     out = tmp_path / "cycles.png"
     before = _scene_state(planned)
     path, engine, note = A.render.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
+    assert path == str(out)
     assert engine == "CYCLES" and note == ""
     green, red = _green_red(_pixels(out)[1])
     assert green > 50 and red == 0

@@ -127,7 +127,7 @@ def test_compact_data(arm2, tmp_path):
     """20 bytes per voxel-step in the .blend: positions, step, shade, rank — no cube meshes."""
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     obj = A.voxels.importance_object()
-    assert set(a.name for a in obj.data.attributes) >= {"position", "step", "shade", "rank"}
+    assert {a.name for a in obj.data.attributes} >= {"position", "step", "shade", "rank"}
     assert obj.data.attributes["step"].data_type == "INT"
     assert len(obj.data.edges) == 0 and len(obj.data.polygons) == 0
 
