@@ -15,7 +15,9 @@ set -euo pipefail
 BC_NAME=designer
 source "$(dirname "${BASH_SOURCE[0]}")/blender_common.sh"
 REPO="$CAMPLACE_REPO"
-CELL=tests/data/arm2_cell.toml
+# CAMPLACE_DESIGNER_CELL: another cell (e.g. sample_scenes/ur3_cell/cell.toml; its URDF meshes
+# are looked up in the project venv's example-robot-data through ROS_PACKAGE_PATH)
+CELL="${CAMPLACE_DESIGNER_CELL:-tests/data/arm2_cell.toml}"
 DISPLAY_NUM=96
 
 if [[ "${1:-}" != "--inside" ]]; then
@@ -41,7 +43,8 @@ timeout 120 blender -b --python-expr "import bpy; bpy.ops.wm.save_as_mainfile(fi
 bc_step "3/3 the designer's sequence under Xvfb :$DISPLAY_NUM"
 bc_xvfb "$DISPLAY_NUM" 1600x1000 "$o/xvfb.log"
 rc=0
-timeout 900 python3 /repo/scripts/designer_sequence.py "$o" "/repo/$CELL" $only || rc=$?
+ROS_PACKAGE_PATH=/repo/.venv/lib/python3.11/site-packages/cmeel.prefix/share \
+    timeout 900 python3 /repo/scripts/designer_sequence.py "$o" "/repo/$CELL" $only || rc=$?
 [[ $rc -eq 0 ]] || bc_fail "the designer's sequence (exit $rc)" "$o/gui.log"
 if grep -n 'Traceback' "$o"/*.log; then
     bc_fail "a Blender log has a Traceback (above)"
