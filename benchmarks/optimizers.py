@@ -12,9 +12,14 @@ Results: benchmarks/results/optimizers.json.
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
+
+# As the command line does (camplace.cli): the planner's own threads, one BLAS thread each.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,6 +45,10 @@ def main():
     ap.add_argument("--counts", default="1,2,3,4")
     ap.add_argument("--exact-limit", type=float, default=120.0)
     ap.add_argument("--optimizers", default="paper-greedy,orientation-greedy,local-search,exact")
+    ap.add_argument("--exact-rows", type=int, default=2048,
+                    help="rows of exact's pruned matrix (HiGHS needs ~150 bytes per matrix entry)")
+    ap.add_argument("--memory-limit-gb", type=float, default=None,
+                    help="planner.memory_limit_gb for the run (HiGHS gets half of it)")
     ap.add_argument("--cold", action="store_true",
                     help="also time one uncached prepare (the sight lines), to compare whole plans")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers.json")
@@ -54,7 +63,10 @@ def main():
     counts = [int(c) for c in args.counts.split(",")]
     results = json.loads(args.out.read_text()) if args.out.exists() else {}
     for name in args.cells.split(","):
-        cell = load_cell(CELLS[name], {"threads": 2})
+        overrides = {"threads": 2}
+        if args.memory_limit_gb:
+            overrides["memory_limit_gb"] = args.memory_limit_gb
+        cell = load_cell(CELLS[name], overrides)
         cold = None
         if args.cold:
             t0, c0 = time.perf_counter(), time.process_time()
@@ -78,7 +90,8 @@ def main():
                 return None
             # CPU seconds (both threads) as well as wall: the 2-core machine is shared, and the
             # CPU time is what stays comparable between runs made under different load.
-            r = row(p, k, {"optimizer": opt.name, "selection_cpu_s": time.process_time() - c0})
+            r = row(p, k, {"optimizer": opt.name, "selection_cpu_s": time.process_time() - c0,
+                           "max_rows": getattr(opt, "max_rows", None)})
             res["rows"].append(r)
             print(name, opt.name, k, f"{100 * p.coverage:.3f}", f"{p.timings['selection']:.1f}s",
                   f"cpu {r['selection_cpu_s']:.1f}s", r["stop"],
@@ -99,7 +112,7 @@ def main():
                 run(LocalSearch(), k)
         if "exact" in chosen:
             for k in counts:
-                run(Exact(time_limit=args.exact_limit), k)
+                run(Exact(time_limit=args.exact_limit, max_rows=args.exact_rows), k)
         results.setdefault(name, {}).update({x: v for x, v in res.items() if x != "rows"})
         results[name].setdefault("rows", [])
         # Rows of this run replace earlier rows of the same optimizer and count.

@@ -117,7 +117,9 @@ def pruned_candidates(prepared, weights, spec: OrientationSpec | None = None, ma
     scores = prepared.score(sets, weights)                                  # (K, C)
     valid = np.array([[p is not None for p in s] for s in sets])
     scores = np.where(valid, scores, -np.inf)
-    k_n, c_n = scores.shape
+    _, c_n = scores.shape
+    # max_rows is a cap: fewer rows than positions × per_position keep only the best overall.
+    per_position = min(per_position, max_rows // max(c_n, 1))
     chosen = np.zeros(scores.shape, bool)
     order = np.argsort(-scores, axis=0, kind="stable")[:per_position]      # best orientations per position
     for c in range(c_n):
