@@ -155,7 +155,7 @@ class Session:
             self.wait_idle(op)
         return returned
 
-    def _took(self, op, before, seconds=3.0):
+    def _took(self, op, before, seconds=8.0):
         """Whether a click started ``op`` (seen running) or changed its outcome within ``seconds``."""
         opname = op.split(".")[0].upper() + "_OT_" + op.split(".")[1]
         deadline = time.monotonic() + seconds
