@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -57,6 +58,8 @@ def _one(scenario: str, threads: int | None) -> dict:
                               for k, v in doc["reference_poses"].items()}
     out["configurations"] = doc["configurations"] if len(doc["configurations"]) <= 4 else None
     out["wall_s"] = wall
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    out["cpu_s"] = use.ru_utime + use.ru_stime          # all threads; the work, whatever the load
     out["threads"] = spec.threads or os.cpu_count()
     out["rays_per_second"] = doc["rays_cast"] / max(doc["timings_s"]["scan"], 1e-9)
     return out
@@ -89,9 +92,10 @@ def _scaling(threads: int | None) -> dict:
             offsets = np.cumsum([0] + [len(c.cells) for c in keep[:-1]])
             keep = tuple(replace(c, bit_offset=int(o)) for c, o in zip(keep, offsets))
             sc = replace(sc, configs=keep)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         table = scan(sc, keep_bits=False)
-        return {"seconds": time.perf_counter() - t, "rays": table.rays, "poses": cand.poses}
+        return {"seconds": time.perf_counter() - t, "cpu_s": time.process_time() - c, "rays": table.rays,
+                "poses": cand.poses}
 
     out = {"positions": [], "orientations": [], "configurations": []}
     for n in (50, 100, 200, 400):

@@ -352,7 +352,10 @@ class PositionResult:
 
 
 def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool = False) -> PositionResult:
-    """Eqs. 11–14 for every orientation at candidate position ``p`` and every configuration."""
+    """Eqs. 11–14 for every orientation at candidate position ``p`` and every configuration.
+
+    The free area is left 0 (not computed) at a position that sees no human cell in any
+    configuration — none of its poses is in P_valid — unless ``detail`` asks for the sets."""
     from .rays import occluded
 
     cand = scenes.candidates
@@ -369,14 +372,37 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
     for j, cfg in enumerate(scenes.configs):
         by_state.setdefault(cfg.robot, []).append(j)
     cell_bins = None
+    frames = []
     for g, members in enumerate(scenes.groups):
         cfg_ids = [j for r in members for j in by_state.get(r, [])]
-        if not cfg_ids:
-            continue
+        if cfg_ids:
+            pose = scenes.states[members[0]].link_poses[link]
+            frames.append((g, members, cfg_ids, pose[:3, :3], pose[:3, :3] @ local + pose[:3, 3]))
+    # HV first (eq. 14): one exact ray per human cell; blocked if R ∪ E is met before the human.
+    # A position that sees no human cell in any configuration has no pose in P_valid, and its
+    # free area is not needed (section 5: such poses are dropped before the optimisation).
+    seen_any = False
+    for g, members, cfg_ids, rot, origin in frames:
         st0 = scenes.states[members[0]]
-        pose = st0.link_poses[link]
-        rot = pose[:3, :3]
-        origin = rot @ local + pose[:3, 3]
+        for j in cfg_ids:
+            cfg = scenes.configs[j]
+            v = cfg.centres - origin
+            dh = np.sqrt(np.einsum("ij,ij->i", v, v))
+            hdirs = (v / dh[:, None]).astype(np.float32)
+            t_h = first_hits(cfg.scene, origin, hdirs)
+            blocked = occluded(st0.scene, np.broadcast_to(origin, hdirs.shape), hdirs, np.minimum(t_h, dh))
+            rays += 2 * len(hdirs)
+            vis = (~blocked) & (t_h < MISS) & (dh >= scenes.near) & (dh < scenes.far)
+            local_dirs = rotate(hdirs[vis], rot.T)
+            hb = _bins_xyz(local_dirs[:, 0], local_dirs[:, 1], local_dirs[:, 2], scenes.resolution)
+            seen_any |= bool(vis.any())
+            hv_w.append(cfg.weights[vis])
+            bits.append(cfg.bit_offset + np.flatnonzero(vis))
+            bit_bins.append(hb)
+            if per_config:
+                cfg_bins.append(np.unique(hb))
+    for g, members, cfg_ids, rot, origin in frames if (seen_any or detail) else ():
+        st0 = scenes.states[members[0]]
         mapping = _mapping(scenes, origin, rot)
         cell_bins = mapping.bins
         dirs = rotate(scenes.directions, rot)
@@ -399,29 +425,13 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
         for j in cfg_ids:
             cfg = scenes.configs[j]
             st = scenes.states[cfg.robot]
-            # HV (eq. 14): one exact ray per human cell; blocked if R ∪ E is met before the human.
-            # FA (eq. 13) also needs depth(X) < H_DM: the bins the human's box can cover are cast
-            # against the human in the same call.
-            v = cfg.centres - origin
-            dh = np.sqrt(np.einsum("ij,ij->i", v, v))
-            hdirs = (v / dh[:, None]).astype(np.float32)
+            # FA (eq. 13) also needs depth(X) < H_DM: the bins the human's box can cover.
             sil = box_bins((cfg.corners - origin) @ rot, scenes.resolution)
             lo, hi = cfg.corners.min(axis=0), cfg.corners.max(axis=0)
             near = float(np.linalg.norm(np.maximum(np.maximum(lo - origin, 0.0), origin - hi)))
             sil = sil[deepest[sil] >= near]
-            t_all = first_hits(cfg.scene, origin, np.concatenate([hdirs, rotate(scenes.directions[sil], rot)]))
-            nh = len(hdirs)
-            t_h, t_sil = t_all[:nh], t_all[nh:]
-            blocked = occluded(st0.scene, np.broadcast_to(origin, hdirs.shape), hdirs, np.minimum(t_h, dh))
-            rays += 2 * nh + len(sil)
-            vis = (~blocked) & (t_h < MISS) & (dh >= scenes.near) & (dh < scenes.far)
-            local_dirs = rotate(hdirs, rot.T)
-            hb = _bins_xyz(local_dirs[:, 0], local_dirs[:, 1], local_dirs[:, 2], scenes.resolution)[vis]
-            hv_w.append(cfg.weights[vis])
-            bits.append(cfg.bit_offset + np.flatnonzero(vis))
-            bit_bins.append(hb)
-            if per_config:
-                cfg_bins.append(np.unique(hb))
+            t_sil = first_hits(cfg.scene, origin, rotate(scenes.directions[sil], rot))
+            rays += len(sil)
             hit = t_sil < MISS
             sil, t_sil = sil[hit], t_sil[hit]
             removed = np.zeros(0, np.int64)
