@@ -250,6 +250,11 @@ class _Threaded:
         self._stop_ui(context)
 
 
+def _object_names(scene) -> dict:
+    """{name in the cell: object name} of the mount volumes and static obstacles, for messages."""
+    return {extract.cell_name(o): o.name for o in scene.objects if extract.role(o) in ("MOUNT_VOLUME", "STATIC")}
+
+
 def _is_undo_key(event) -> bool:
     """Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y (Cmd on macOS): the default keymap's undo and redo."""
     return event.type in ("Z", "Y") and (event.ctrl or event.oskey)
@@ -276,7 +281,7 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
         plan, scene = run.plan, context.scene
         if not plan.cameras:
             # the earlier result stays; the reason stays in the panel until the next plan
-            why = "; ".join(pipeline.no_camera_reasons(run))
+            why = "; ".join(pipeline.no_camera_reasons(run, _object_names(scene)))
             scene.camplace.plan_message = f"No camera found: {why}. The earlier result is kept."
             self.report({"WARNING"}, f"CamPlace: no camera found: {why}; the earlier result is kept")
             return

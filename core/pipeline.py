@@ -115,13 +115,15 @@ def importance_cell(cell: Workcell, cache=None, progress=None, registry=None) ->
     return prepared, importance_for(prepared, registry=registry)
 
 
-def no_camera_reasons(run: PlanRun) -> list:
+def no_camera_reasons(run: PlanRun, labels: dict | None = None) -> list:
     """Why a plan holds no camera, one sentence per mount volume, e.g. "none of the 12 candidates
     of 'front' sees any importance: they lie inside 'table'".
 
     A candidate lies inside a static obstacle when that obstacle's mesh is closed and contains it;
     otherwise its sight lines are blocked or the hazard lies beyond the camera's depth range.
+    ``labels`` maps cell names to the names a front end shows (e.g. Blender's object names).
     """
+    labels = labels or {}
     import trimesh
 
     cell, prepared = run.cell, run.prepared
@@ -140,8 +142,8 @@ def no_camera_reasons(run: PlanRun) -> list:
         idx = [i for i in range(len(pts)) if owner[i] == v]
         names = sorted({inside[i] for i in idx if inside[i]})
         k = sum(1 for i in idx if inside[i])
-        head = f"none of the {len(idx)} candidates of {vol.name!r} sees any importance"
-        where = " and ".join(repr(n) for n in names)
+        head = f"none of the {len(idx)} candidates of {labels.get(vol.name, vol.name)!r} sees any importance"
+        where = " and ".join(repr(labels.get(n, n)) for n in names)
         if idx and k == len(idx):
             reasons.append(f"{head}: they lie inside {where}")
         elif k:

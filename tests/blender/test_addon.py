@@ -369,9 +369,9 @@ def test_failed_plan_keeps_the_earlier_result_and_says_why(planned, where):
         # the run itself succeeded and found nothing: a warning in words, the earlier result kept
         assert bpy.ops.camplace.plan() == {"FINISHED"}
         msg = planned.camplace.plan_message
-        assert msg == ("No camera found: none of the 25 candidates of 'front' sees any importance: they lie inside "
-                       "'table'; none of the 25 candidates of 'side' sees any importance: they lie inside 'table'. "
-                       "The earlier result is kept.")
+        assert msg == ("No camera found: none of the 25 candidates of 'CamPlace Mount front' sees any importance: "
+                       "they lie inside 'CamPlace table'; none of the 25 candidates of 'CamPlace Mount side' sees any "
+                       "importance: they lie inside 'CamPlace table'. The earlier result is kept.")
         _assert_unchanged(planned, before)
         assert bpy.ops.camplace.plan() == {"FINISHED"} and planned.camplace.plan_message == msg
         return
