@@ -351,11 +351,12 @@ class PositionResult:
     cell_bins: np.ndarray | None = None
 
 
-def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool = False) -> PositionResult:
+def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool = False,
+                  always: bool = False) -> PositionResult:
     """Eqs. 11–14 for every orientation at candidate position ``p`` and every configuration.
 
-    The free area is left 0 (not computed) at a position that sees no human cell in any
-    configuration — none of its poses is in P_valid — unless ``detail`` asks for the sets."""
+    The free area is left 0 (not computed, and no masks with ``detail``) at a position that sees
+    no human cell in any configuration — none of its poses is in P_valid — unless ``always``."""
     from .rays import occluded
 
     cand = scenes.candidates
@@ -401,7 +402,7 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             bit_bins.append(hb)
             if per_config:
                 cfg_bins.append(np.unique(hb))
-    for g, members, cfg_ids, rot, origin in frames if (seen_any or detail) else ():
+    for g, members, cfg_ids, rot, origin in frames if (seen_any or always) else ():
         st0 = scenes.states[members[0]]
         mapping = _mapping(scenes, origin, rot)
         cell_bins = mapping.bins
@@ -585,10 +586,10 @@ def pose_sets(scenes: Scenes, pose: int, cache: dict | None = None, table: Candi
     in_view = scenes.frustum.mask(o, len(scenes.directions))
     res = cache.get(p) if cache is not None else None
     if res is None:
-        if table is not None and table.fa_packed is not None:
+        if table is not None and table.fa_packed is not None and table.fa_packed[p]:
             res = _from_table(scenes, table, p)
         else:
-            res = position_pass(scenes, p, detail=True)
+            res = position_pass(scenes, p, detail=True, always=True)
         if cache is not None:
             if len(cache) >= 256:
                 cache.pop(next(iter(cache)))
