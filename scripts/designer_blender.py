@@ -86,6 +86,8 @@ def scene_state():
                    "pixel_aspect": [scene.render.pixel_aspect_x, scene.render.pixel_aspect_y],
                    "filepath": scene.render.filepath},
         "running": _running(),
+        # a re-plan makes new camera objects even when their names and figures repeat
+        "result_uids": sorted(getattr(o, "session_uid", 0) for o in scene.objects if o.camplace.role == "RESULT_CAMERA"),
         "filepath": bpy.data.filepath,
         "is_dirty": bpy.data.is_dirty,
     }

@@ -215,7 +215,7 @@ SOFT = []   # --observe: failed checks are collected here and the sequence goes 
 
 def _outcome(st):
     """What a CamPlace run changes: results, evaluation, message, the objects."""
-    return (st["results"], st["evaluation"], st["plan_message"], sorted(st["objects"]))
+    return (st["results"], st["evaluation"], st["plan_message"], sorted(st["objects"]), st["result_uids"])
 
 
 def check(cond, step, msg):
@@ -336,13 +336,23 @@ def run(out, cell, only_crash=False):
         evaluated = st
 
         # 8. re-plan
-        if "--undo-while-running" in sys.argv:   # Ctrl+Z while the re-plan still runs
+        if "--undo-while-running" in sys.argv:
+            # Ctrl+Z twice while a re-plan runs (timing: the run must last past the key presses,
+            # ~1 s on arm2 with the session cache — so this is an option, not part of the test)
             s.click("camplace.plan", wait=False)
             s.keys("ctrl+z", pause=0.2)
             s.keys("ctrl+z", pause=0.2)
             s.wait_idle("camplace.plan")
             st = s.state()
-            s.record("undo_while_running", st, cameras=role_objects(st, "RESULT_CAMERA"), kind=st["result_kind"])
+            s.record("undo_while_running", st, cameras=role_objects(st, "RESULT_CAMERA"), kind=st["result_kind"],
+                     location=st["objects"][cam]["location"], stale=st["stale"])
+            check(st["objects"][cam]["location"] == before and not st["stale"] and not st["evaluation"],
+                  "undo_while_running", "the keys were not held back: the run's result is not the scene's")
+            s.keys("ctrl+z", pause=1.5)   # now it undoes that re-plan, and only that
+            st = s.state()
+            s.record("undo_after_run", st, location=st["objects"][cam]["location"], evaluation=st["evaluation"])
+            check(st["objects"][cam]["location"] == moved and st["evaluation"] == evaluated["evaluation"],
+                  "undo_after_run", "Ctrl+Z after the run did not bring back the evaluated scene")
         s.click("camplace.plan")
         st = s.state()
         plan2 = role_objects(st, "RESULT_CAMERA")
