@@ -98,7 +98,11 @@ def load_robot(spec: MobileSpec, cell_dir: Path) -> RobotModel:
     urdf = load_urdf(path, "mobile.urdf")
     check = RobotSpec(urdf=spec.urdf, joints=spec.joints, waypoint_times=spec.waypoint_times,
                       waypoints=spec.joint_waypoints, labels=spec.labels)
-    names = check_waypoints(urdf, check)
+    try:
+        names = check_waypoints(urdf, check)
+    except CellError as exc:
+        # The shared check names the first method's keys; here they live under [mobile].
+        raise CellError(str(exc).replace("robot.waypoints", "mobile.waypoints").replace("robot.joints", "mobile.joints")) from None
     meshes = link_meshes(urdf, path, spec.geometry)
     if PLATFORM in meshes:
         raise CellError(f"mobile.urdf: {path} has a link named {PLATFORM!r}, the name of the platform; rename that link")

@@ -293,7 +293,9 @@ def _refusal(edit):
     (lambda d: d["sensors"].update(links=["wheel"]), "sensors.links: ['wheel'] are not links with geometry"),
     (lambda d: d["mobile"]["waypoints"].append({"time": 0.0, "base": [1, 0, 0], "joints_deg": [0]}),
      "mobile.waypoints: times [0.0, 0.0] must strictly increase"),
-    (lambda d: d["mobile"]["waypoints"][0].update(joints_deg=[400]), "outside its limits"),
+    (lambda d: d["mobile"]["waypoints"][0].update(joints_deg=[400]),
+     "mobile.waypoints[0] (#1): turn = 400.00° is outside its limits"),
+    (lambda d: d["mobile"]["waypoints"][0].update(joints_deg=[0, 0]), "mobile.waypoints[0] (#1): 2 joint values"),
     (lambda d: d["human"]["waypoints"][0].update(position=[1.0, 2.0, 3.0]),
      "human.waypoints[0].position = [1.0, 2.0, 3.0]: must be a list of 2 finite numbers"),
     (lambda d: d["workspace"].update(cell_size=-1.0), "workspace.cell_size = -1.0: must be > 0"),
@@ -330,6 +332,15 @@ def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
     evdoc = json.loads((ev_out / "evaluation.json").read_text())
     assert evdoc["configurations"] == doc["configurations"]
     assert evdoc["cost"] == pytest.approx(doc["cost"], rel=1e-9)
+    # Deterministic: a second plan is the same document but for the timings.
+    again = tmp_path / "again"
+    rerun = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(again), "--quiet"],
+                           check=False, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    second = json.loads((again / "plan.json").read_text())
+    for d in (doc, second):
+        d.pop("timings_s"), d.pop("peak_rss_mb")
+    assert second == doc
     bad = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(tmp_path / "x"),
                           "--optimizer", "exact"], check=False, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--optimizer: does not apply" in bad.stderr
