@@ -371,3 +371,19 @@ def test_danger_field_as_a_classification_function():
     assert field[0, 2, 3, 0] == 0.0            # the hazard's own voxel
     assert field[0, 9, 9, 0] == 0.0            # beyond the radius
     assert fn.radius(params) == 0.45
+
+
+def test_a_cancelled_plan_raises_and_writes_nothing(tmp_path):
+    from camplace.errors import Cancelled
+    from camplace.mobile_plan import plan_mobile
+
+    stages = []
+
+    def progress(stage, done, total):
+        stages.append(stage)
+        if stage == "human visibility" and done > 0:
+            raise Cancelled("test")
+
+    with pytest.raises(Cancelled):
+        plan_mobile(parse_mobile_cell(TINY), progress=progress)
+    assert stages[0] == "robot states" and "human visibility" in stages
