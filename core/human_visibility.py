@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import CellError
 from .progress import report
 
 #: Rays that hit nothing get this distance (embree's miss value is ~1e37).
@@ -335,7 +334,6 @@ def _mapping(scenes: Scenes, origin: np.ndarray, rot: np.ndarray) -> _Mapping:
 class PositionResult:
     """What one position contributes, for every orientation: ``fa`` (O,) Σ_j KSDF-weighted FA,
     ``hv`` (O,) Σ_j KSDF-weighted HV, ``hv_count`` (O,) human cells seen (all configurations),
-    ``hv_config`` (O, C) bool — the human seen at all in configuration j — when asked for;
     ``bits`` (k,) the human-cell bits this position can see and ``bit_bins`` (k,) their bins;
     ``rays`` cast; with ``detail``, ``fa_masks`` {config: ((N,) bool free cells seen from here in
     any orientation, (N,) their bins)}."""
@@ -346,13 +344,10 @@ class PositionResult:
     bits: np.ndarray
     bit_bins: np.ndarray
     rays: int
-    hv_config: np.ndarray | None = None
     fa_masks: dict | None = None
-    cell_bins: np.ndarray | None = None
 
 
-def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool = False,
-                  always: bool = False) -> PositionResult:
+def position_pass(scenes: Scenes, p: int, detail: bool = False, always: bool = False) -> PositionResult:
     """Eqs. 11–14 for every orientation at candidate position ``p`` and every configuration.
 
     The free area is left 0 (not computed, and no masks with ``detail``) at a position that sees
@@ -368,11 +363,9 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
     bits, bit_bins = [], []
     rays = 0
     fa_masks = {} if detail else None
-    cfg_bins = [] if per_config else None
     by_state = {}
     for j, cfg in enumerate(scenes.configs):
         by_state.setdefault(cfg.robot, []).append(j)
-    cell_bins = None
     frames = []
     for g, members in enumerate(scenes.groups):
         cfg_ids = [j for r in members for j in by_state.get(r, [])]
@@ -400,12 +393,9 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
             hv_w.append(cfg.weights[vis])
             bits.append(cfg.bit_offset + np.flatnonzero(vis))
             bit_bins.append(hb)
-            if per_config:
-                cfg_bins.append(np.unique(hb))
     for g, members, cfg_ids, rot, origin in frames if (seen_any or always) else ():
         st0 = scenes.states[members[0]]
         mapping = _mapping(scenes, origin, rot)
-        cell_bins = mapping.bins
         dirs = rotate(scenes.directions, rot)
         t_env = first_hits(st0.scene, origin, dirs)
         rays += len(dirs)
@@ -462,18 +452,11 @@ def position_pass(scenes: Scenes, p: int, detail: bool = False, per_config: bool
     n_o = len(fr.indptr) - 1
     all_bins = np.concatenate(bit_bins) if bit_bins else np.zeros(0, np.int64)
     all_w = np.concatenate(hv_w) if hv_w else np.zeros(0)
-    hv_config = None
-    if per_config:
-        hv_config = np.zeros((len(fr.indptr) - 1, len(scenes.configs)), bool)
-        for j, ub in enumerate(cfg_bins):
-            for b in ub:
-                hv_config[fr.inv_orient[fr.inv_indptr[b]:fr.inv_indptr[b + 1]], j] = True
     return PositionResult(
         fa=np.maximum(fr.sums(fa_bins), 0.0), hv=fr.sparse_sums(all_bins, all_w, n_o),
         hv_count=np.rint(fr.sparse_sums(all_bins, np.ones(len(all_bins)), n_o)),
         bits=np.concatenate(bits) if bits else np.zeros(0, np.int64),
-        bit_bins=np.concatenate(bit_bins) if bit_bins else np.zeros(0, np.int64), rays=rays,
-        hv_config=hv_config, fa_masks=fa_masks, cell_bins=cell_bins)
+        bit_bins=np.concatenate(bit_bins) if bit_bins else np.zeros(0, np.int64), rays=rays, fa_masks=fa_masks)
 
 
 # ----------------------------------------------------------------------------- all candidates
@@ -484,8 +467,7 @@ class CandidateTable:
     ``hs`` / ``fa`` (P·O,) KSDF-weighted |HS| and |FA| summed over the configurations; ``valid``
     (P·O,) bool, the pose sees the human in at least one configuration (P_valid, section 5);
     ``hv_bits`` (V, ceil(H/8)) uint8 packed HV bits of the valid poses (``valid_index`` (V,)
-    their pose numbers), or None when not kept; ``hv_config`` (P·O, C) bool or None;
-    ``rays`` cast in all; with the bits also, per position, ``position_bits`` (bits, bins) and
+    their pose numbers), or None when not kept; ``rays`` cast in all; with the bits also, per position, ``position_bits`` (bits, bins) and
     ``fa_packed`` {config: packed (N,) free-area mask over all orientations}."""
 
     hs: np.ndarray
@@ -493,14 +475,13 @@ class CandidateTable:
     valid: np.ndarray
     valid_index: np.ndarray
     hv_bits: np.ndarray | None
-    hv_config: np.ndarray | None
     rays: int
     orientations: int
     position_bits: list | None = None
     fa_packed: list | None = None
 
 
-def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progress=None) -> CandidateTable:
+def scan(scenes: Scenes, keep_bits: bool = True, progress=None) -> CandidateTable:
     """:func:`position_pass` for every candidate position (in ``scenes.threads`` threads; Embree
     and the large numpy operations release the GIL), gathered in position order.
 
@@ -514,7 +495,6 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
     hs = np.empty(cand.positions * n_o)
     fa = np.empty(cand.positions * n_o)
     valid = np.zeros(cand.positions * n_o, bool)
-    hv_cfg = np.zeros((cand.positions * n_o, len(scenes.configs)), bool) if per_config else None
     rows, idx = [], []
     rays = 0
     fr = scenes.frustum
@@ -524,12 +504,11 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
     fa_packed = [None] * cand.positions if keep_bits else None
 
     def one(p):
-        res = position_pass(scenes, p, detail=keep_bits, per_config=per_config)
+        res = position_pass(scenes, p, detail=keep_bits)
         if keep_bits:
             # Packed here, in the worker: the full masks are N bytes per configuration.
             packed = {j: np.packbits(m) for j, (m, _) in res.fa_masks.items()}
-            res = PositionResult(res.fa, res.hv, res.hv_count, res.bits, res.bit_bins, res.rays, res.hv_config,
-                                 packed, None)
+            res = PositionResult(res.fa, res.hv, res.hv_count, res.bits, res.bit_bins, res.rays, packed)
         return p, res
 
     threads = max(1, int(scenes.threads or os.cpu_count() or 1))
@@ -543,8 +522,6 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
                 ok = res.hv_count > 0
                 valid[sl] = ok
                 rays += res.rays
-                if per_config:
-                    hv_cfg[sl] = res.hv_config
                 if keep_bits:
                     position_bits[p] = (res.bits, res.bit_bins)
                     fa_packed[p] = res.fa_masks
@@ -561,7 +538,7 @@ def scan(scenes: Scenes, keep_bits: bool = True, per_config: bool = False, progr
     vi = np.concatenate(idx) if idx else np.flatnonzero(valid)
     if not keep_bits:
         vi = np.flatnonzero(valid)
-    return CandidateTable(hs, np.maximum(fa, 0.0), valid, vi.astype(np.int64), hv_bits, hv_cfg, rays, n_o,
+    return CandidateTable(hs, np.maximum(fa, 0.0), valid, vi.astype(np.int64), hv_bits, rays, n_o,
                           position_bits, fa_packed)
 
 
@@ -616,7 +593,7 @@ def _from_table(scenes: Scenes, table: CandidateTable, p: int) -> PositionResult
         masks[j] = (np.unpackbits(packed, count=n).astype(bool), bins_of[st.group])
     bits, bit_bins = table.position_bits[p]
     z = np.zeros(0)
-    return PositionResult(z, z, z, bits, bit_bins, 0, None, masks, None)
+    return PositionResult(z, z, z, bits, bit_bins, 0, masks)
 
 
 def set_summary(scenes: Scenes, sets: list, w_hs: float, w_fa: float) -> dict:
@@ -642,8 +619,3 @@ def set_summary(scenes: Scenes, sets: list, w_hs: float, w_fa: float) -> dict:
                      "HS_ksdf": hs_w, "FA_ksdf": fa_w})
     norm = max(1, len(scenes.configs)) * n
     return {"configurations": rows, "cost": cost / norm}
-
-
-def check_range(near: float, far: float) -> None:
-    if not 0.0 <= near < far:
-        raise CellError(f"sensors.d_min = {near:g}, sensors.d_max = {far:g}: need 0 <= d_min < d_max (m)")

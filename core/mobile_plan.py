@@ -395,6 +395,8 @@ def _common(run: MobileRun, fmt: str) -> dict:
 
 def plan_document(run: MobileRun) -> dict:
     """plan.json of a mobile plan (docs/formats.md, "Mobile-manipulator plans")."""
+    from .export import versions
+
     doc = _common(run, PLAN_FORMAT)
     t = run.table
     res = run.result
@@ -412,23 +414,19 @@ def plan_document(run: MobileRun) -> dict:
         "rays_cast": int(t.rays),
         "timings_s": {k: round(float(v), 3) for k, v in run.timings.items()},
         "peak_rss_mb": round(run.peak_rss_mb, 1),
-        "versions": versions_safe(),
+        "versions": versions(),
     })
     return doc
 
 
 def evaluation_document(run: MobileRun) -> dict:
     """evaluation.json of given sensors on a mobile cell."""
-    doc = _common(run, EVALUATION_FORMAT)
-    doc["timings_s"] = {k: round(float(v), 3) for k, v in run.timings.items()}
-    doc["versions"] = versions_safe()
-    return doc
-
-
-def versions_safe() -> dict:
     from .export import versions
 
-    return versions()
+    doc = _common(run, EVALUATION_FORMAT)
+    doc["timings_s"] = {k: round(float(v), 3) for k, v in run.timings.items()}
+    doc["versions"] = versions()
+    return doc
 
 
 def read_sensors(path) -> list:
