@@ -16,7 +16,7 @@ MIRROR="${DEBIAN_MIRROR:-http://deb.debian.org/debian}"
 SUITE="${DEBIAN_SUITE:-trixie}"
 # python3-numpy is only a Recommends of Debian's blender package, but Blender's Python (and
 # trimesh) need it; x11-apps brings xwd, imagemagick converts its dumps to PNG; xdotool types and
-# clicks in the GUI as a person would (tests/blender/designer_sequence.sh); libegl1 and
+# clicks in the GUI as a person would (scripts/designer_sequence.sh); libegl1 and
 # libegl-mesa0 (Mesa's software EGL) let a headless `blender -b` render with Workbench/EEVEE —
 # without them Blender aborts with "Couldn't open libEGL.so.1" (the add-on then uses Cycles).
 PACKAGES=(blender python3-numpy xvfb xauth libgl1-mesa-dri x11-apps imagemagick xdotool libegl1 libegl-mesa0)
