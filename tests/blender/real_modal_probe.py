@@ -24,7 +24,8 @@ def poll():
         return 0.1
     state["result_kind"] = s.result_kind
     state["coverage"] = s.coverage
-    state["cameras"] = [o.name for o in coll.objects] if coll else []
+    # The results collection also holds each camera's frustum (a mesh child): count cameras.
+    state["cameras"] = [o.name for o in coll.objects if o.type == "CAMERA"] if coll else []
     with open(out, "w") as fh:
         json.dump(state, fh)
     bpy.ops.wm.quit_blender()
