@@ -1,4 +1,4 @@
-"""Benchmark of the mobile-manipulator planner (Stähr et al. 2014) on the sample cells (docs/mobile.md).
+"""Benchmark of the mobile-manipulator planner (Stähr et al. 2014) on the sample cells (docs/mobile_manipulator.md).
 
     nice .venv/bin/python benchmarks/mobile.py [--scenarios 1,2] [--scaling] [--threads N]
 
