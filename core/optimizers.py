@@ -197,7 +197,7 @@ def residual_bound(prepared, weights, cameras, pose_sets, over, redundancy=1) ->
     takes them), f(T) ≤ f(S ∪ T) ≤ f(S) + Σ_{t∈T} g_S(t) by submodularity, S the plan's
     cameras and g_S(t) what pose t sees of the importance S leaves unseen. So f(S) plus the
     k largest single gains on that residual bounds the best k-camera coverage over those
-    poses — one scoring pass per pose set, the cost of one greedy round.
+    poses — one scoring call over every set, on the few pairs the plan leaves unseen.
     """
     mc = _maxcover()
     t0 = time.perf_counter()

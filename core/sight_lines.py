@@ -173,18 +173,9 @@ def score_orientations(cell: Workcell, support: Support, table: OcclusionTable, 
     centers_u = cell.grid.centers_of(support.union)
     frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u, half_size) for poses in pose_sets]
     scores = np.zeros((len(pose_sets), len(table.positions)))
-    for t in range(support.steps):
-        sl = support.step_slice(t)
-        w = weights[sl]
-        live = np.nonzero(w > 0)[0]
-        if len(live) == 0:
-            continue
-        # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
-        live_bytes = np.unique(live >> 3)
-        bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)
-        bits = bits[:, np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)]
-        w_live = w[live].astype(np.float32)
-        columns = support.pair_union[sl][live]
+    # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
+    for t, live_bytes, pick, columns, w_live in _live_steps(support, weights):
+        bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)[:, pick]
         for k, f in enumerate(frus):
             scores[k] += (bits & f[:, columns]).astype(np.float32) @ w_live
     return scores
