@@ -32,6 +32,7 @@ from mathutils import Matrix, Quaternion
 from ..core import human as core_human
 from ..core import mobile as core_mobile
 from ..core.errors import CellError
+from .panels import _Panel
 
 COLLECTION = "CamPlace Mobile"
 TAG = "camplace_mobile"
@@ -236,14 +237,11 @@ class CAMPLACE_OT_mobile_load(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CAMPLACE_PT_mobile(bpy.types.Panel):
+class CAMPLACE_PT_mobile(_Panel, bpy.types.Panel):
     """Mobile manipulators: plan or load; HV/HS of the current frame."""
 
     bl_label = "Mobile Manipulator"
     bl_idname = "CAMPLACE_PT_mobile"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "CamPlace"
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):

@@ -55,6 +55,7 @@ from ..core.errors import CellError
 from . import compute, extract, present, scene_build, voxels
 from .colours import COVERED, UNCOVERED, camera_colour, importance_colours, importance_shade
 from .ops import _Threaded
+from .panels import _Panel
 
 HELPER_ROLES = ("WORKSPACE", "MOUNT_VOLUME", "ACCESS_PLANE", "WORKER_ZONE", "IMPORTANCE")
 VIEWS = ("auto", "importance", "coverage")
@@ -849,13 +850,10 @@ def _compute_setup(setup, progress):
     return setup, setup.compute(progress)
 
 
-class CAMPLACE_PT_presentation(bpy.types.Panel):
+class CAMPLACE_PT_presentation(_Panel, bpy.types.Panel):
     """Sub-panel of Images: the presentation image and the cycle animation."""
     bl_idname = "CAMPLACE_PT_presentation"
     bl_label = "Presentation"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "CamPlace"
     bl_parent_id = "CAMPLACE_PT_images"
 
     def draw(self, context):

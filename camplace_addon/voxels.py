@@ -29,6 +29,7 @@ import numpy as np
 import bpy
 
 from .colours import importance_colours, importance_shade, top_share_rank
+from .panels import _Panel
 from .props import set_role
 
 IMPORTANCE = "CamPlace Importance"
@@ -337,13 +338,10 @@ def _current_step(obj):
     return int(min(max(np.floor((scene.frame_current - first) / per), 0), steps - 1))
 
 
-class CAMPLACE_PT_importance_display(bpy.types.Panel):
+class CAMPLACE_PT_importance_display(_Panel, bpy.types.Panel):
     """The importance display's settings (the modifier's inputs)."""
     bl_idname = "CAMPLACE_PT_importance_display"
     bl_label = "Importance Display"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "CamPlace"
     bl_parent_id = "CAMPLACE_PT_results"
 
     def draw(self, context):
