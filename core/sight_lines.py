@@ -46,8 +46,12 @@ class OcclusionTable:
 
 
 def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, threads: int = 0,
-                    progress=None, geometry: MeshObstacles | None = None, block: int = 64) -> OcclusionTable:
+                    progress=None, geometry: MeshObstacles | None = None, block: int = 64,
+                    steps=None) -> OcclusionTable:
     """Trace every sight line (position → support voxel centre) once per step.
+
+    ``steps`` (step indices, default all) restricts the table to those steps: ``bits[i]`` is
+    then step ``steps[i]`` — a shard of the full table, as a distributed run traces it.
 
     Static geometry is traced once per position over all support voxels; the hazard scene of
     each step is built once and shared by every position. Work is split into blocks of
@@ -62,7 +66,8 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     far = cell.camera.far
     n_pos, n_u = len(positions), len(support.union)
     # Progress in units of one hazard step; the static pass costs about two of them.
-    total = support.steps + 2
+    steps = list(range(support.steps)) if steps is None else [int(t) for t in steps]
+    total = len(steps) + 2
     # Unit directions and lengths of every sight line, reused by every step.
     dirs = np.empty((n_pos, n_u, 3), np.float32)
     dist = np.empty((n_pos, n_u), np.float32)
@@ -89,8 +94,8 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
         for k, _ in enumerate(pool.map(static_block, blocks)):
             report(progress, "sight lines", (2 * (k + 1)) // len(blocks), total)
         bits = []
-        for t in range(support.steps):
-            report(progress, "sight lines", 2 + t, total)
+        for i, t in enumerate(steps):
+            report(progress, "sight lines", 2 + i, total)
             sl_t = support.step_slice(t)
             pu = support.pair_union[sl_t]
             scene = geometry.hazard_scene(t)
