@@ -87,6 +87,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the anneal optimizer (default 0)")
     p.add_argument("--min-cameras", action="store_true",
                    help="the fewest cameras (up to --max-cameras) reaching --target-coverage, with a proof")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="trace and score on a Dask cluster: tcp://HOST:PORT (a running `dask scheduler`) or local:N "
+                        "(N local worker processes); same plan as one machine (docs/distributed.md)")
+    p.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds the scheduler (and its first worker) may take to answer (default 10)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p = sub.add_parser("evaluate", help="coverage of given cameras (a plan.json or a JSON list of poses)")
     common(p)
@@ -144,6 +149,8 @@ def _mobile(args) -> bool:
 
 def cmd_plan(args, bar) -> int:
     if _mobile(args):
+        if args.scheduler:
+            raise CellError("--scheduler: mobile-manipulator cells are planned on one machine; drop --scheduler")
         from . import mobile_cli
 
         return mobile_cli.plan(args, bar, write_outputs)
@@ -158,7 +165,19 @@ def cmd_plan(args, bar) -> int:
                         "with --min-cameras), lazy-greedy, local-search or anneal")
     optimizer = type(builtin_optimizers()[name])(redundancy=args.redundancy, time_limit=args.time_limit,
                                                  seed=args.seed, min_cameras=args.min_cameras)
-    run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar)
+    if args.scheduler:
+        # Dask is imported only here (an optional extra); connect() turns a missing install or a
+        # scheduler that does not answer into one CellError line (exit 2).
+        if not args.scheduler_timeout > 0:
+            raise CellError(f"--scheduler-timeout {args.scheduler_timeout}: must be a positive number of seconds")
+        from .distributed import DistributedVisibility, connect
+        from .visibility import visibility_method
+
+        with connect(args.scheduler, args.scheduler_timeout) as client:
+            method = DistributedVisibility(client, visibility_method(cell.planner.visibility))
+            run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar, method=method)
+    else:
+        run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar)
     write_outputs(args.out, plan_files(run))
     if bar:
         bar.close()
