@@ -9,9 +9,9 @@ referenced by others (property groups) come first.
 
 import bpy
 
-from . import cli, mobile, ops, panels, props, render, robot, voxels
+from . import cli, live, mobile, ops, panels, props, render, robot, voxels
 
-_MODULES = (props, ops, robot, panels, render, voxels, mobile, cli)
+_MODULES = (props, ops, robot, panels, render, voxels, live, mobile, cli)
 
 # the file handlers name import operators of ops and robot: registered after every operator
 CLASSES = tuple(cls for module in _MODULES for cls in module.CLASSES) + ops.FILE_HANDLERS

@@ -10,6 +10,7 @@ finishes, so a cancelled run leaves no step).
 from __future__ import annotations
 
 import functools
+import time
 import traceback
 
 import bpy
@@ -20,7 +21,7 @@ from mathutils import Vector
 from ..core import pipeline
 from ..core.camera import pose_from_quaternion
 from ..core.errors import Cancelled, CellError
-from . import compute, extract, results, scene_build
+from . import compute, extract, live, results, scene_build
 from .props import set_role
 
 
@@ -274,10 +275,21 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def bind(self, context):
+        t0 = time.perf_counter()
         cell = extract.extract_workcell(context)
+        compute.LAST_TIMINGS.clear()
+        compute.LAST_TIMINGS["extract"] = time.perf_counter() - t0
         return functools.partial(compute.plan, cell, context.scene.camplace.optimizer)
 
     def write(self, context, run):
+        t0 = time.perf_counter()
+        self._write(context, run)
+        t = compute.LAST_TIMINGS
+        t["write"] = time.perf_counter() - t0
+        # one line with the stages, so a slow re-plan shows where its time went
+        print("CamPlace plan: " + ", ".join(f"{k} {v:.3f} s" for k, v in t.items()))
+
+    def _write(self, context, run):
         plan, scene = run.plan, context.scene
         if not plan.cameras:
             # the earlier result stays; the reason stays in the panel until the next plan
@@ -289,6 +301,7 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
         objs = scene_build.write_plan(scene, run.cell, plan)
         results.record_plan(scene, plan, [o.name for o in objs])
         results.restore_refs(context, refs, objs)
+        live.remember(scene, run, "plan")   # its prepared state stays for live coverage
         self.report({"INFO"}, f"CamPlace: {len(plan.cameras)} camera(s), coverage {100 * plan.coverage:.2f}% "
                               f"(stop: {plan.stop_reason})")
 
@@ -347,6 +360,7 @@ class CAMPLACE_OT_evaluate(_Threaded, bpy.types.Operator):
     def write(self, context, run):
         names = [c.name for c in run.plan.cameras]
         results.record_evaluation(context.scene, run.plan, names)   # beside the plan, never over it
+        live.remember(context.scene, run, "evaluation")
         self.report({"INFO"}, f"CamPlace: {len(names)} camera(s) cover {100 * run.plan.coverage:.2f}%")
 
 

@@ -19,7 +19,7 @@ import sys
 
 import bpy
 from bpy.app.handlers import persistent
-from bpy.props import (CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
                        PointerProperty, StringProperty)
 
 from ..core.planner import builtin_optimizers
@@ -156,6 +156,9 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
                                        "of selected cameras", subtype="FACTOR", default=0.0)
     evaluation_signature: StringProperty(name="Evaluation Cell", description="The cell the evaluation was computed for")
     waypoints: CollectionProperty(type=CamPlaceWaypoint)
+    live_coverage: BoolProperty(name="Live Coverage", default=False, update=lambda self, context: _live_toggled(self, context),
+                                description="Update the planned cameras' coverage and the covered voxels while a "
+                                "camera is moved (uses the last plan's state kept in memory)")
 
 
 class CamPlaceObjectSettings(bpy.types.PropertyGroup):
@@ -289,6 +292,11 @@ def migrate_legacy(data=None) -> list:
             scene.camplace.cell_name = str(scene["camplace_cell_name"])
             del scene["camplace_cell_name"]
     return unknown
+
+
+def _live_toggled(settings, context):
+    from . import live   # imported here: live's panel module imports this one
+    live.on_toggle(settings, context)
 
 
 @persistent

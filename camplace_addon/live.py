@@ -1,0 +1,479 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Live coverage: while the designer moves or turns a planned camera, its coverage follows.
+
+How it stays cheap enough to run while a camera is dragged (G / R in the viewport):
+
+- A plan or an evaluation leaves its prepared state in memory (:func:`remember`: the
+  :class:`core.planner.Prepared` — occupancy, support, the visibility method's kept Embree scenes —
+  and the importance map), together with the cell's signature (:func:`results.cell_signature`) at
+  that moment.  Nothing is extracted from the scene again while the cell stays the same.
+- A ``depsgraph_update_post`` handler only notes *that* a result camera (or an object of the cell,
+  or the scene's settings) changed and when: no computation happens inside it.
+- A timer (every :data:`INTERVAL` s) recomputes when something is pending: the result cameras'
+  poses from their world matrices, then what :func:`core.planner.evaluate` (``camplace
+  evaluate``) computes for those poses, through :meth:`core.planner.Prepared.seen` — the same
+  numbers (the tests compare them to 1e-9).  Sight lines depend on a camera's position only: each
+  position's table is traced once and kept (:meth:`LiveBase.seen_of`), so turning a camera costs
+  a frustum test and moving it one position's sight lines.
+- The numbers (whole set, and each camera's gain → cumulative coverage) and the seen/unseen
+  voxels live here, in Python memory, never in the scene: live coverage writes nothing into the
+  .blend, creates no undo step and never touches the user's objects.  The sidebar (Plan ▸ Live
+  Coverage) shows them; a viewport overlay draws the voxels that carry importance at the current
+  frame's step — green where a camera sees them, red (larger) where none does.
+- It does nothing while a CamPlace run is in flight (``compute.ACTIVE_JOBS``: the worker thread
+  uses the same prepared state) and resumes once it has ended.
+- When the cell or the settings changed since the plan (signature differs), or no plan was made in
+  this session, it says so instead of showing numbers that no longer hold: a re-plan is needed.
+
+Handlers and the timer are persistent, so they survive loading a file; an undo or redo marks the
+state pending (the cameras may have jumped back).  The latency — from the change the handler saw to
+the numbers being ready — is kept (:attr:`LiveState.latency`, s), shown in the panel and printed to
+the console (at most twice a second while dragging).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import traceback
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import bpy
+from bpy.app.handlers import persistent
+
+from ..core.camera import pose_from_quaternion
+from ..core.coverage import relative_coverage
+from . import compute, results
+from .colours import COVERED, UNCOVERED
+from .extract import cycle_frames, role
+from .panels import _Panel
+
+#: Seconds between the timer's looks at the pending flag: with an evaluation of a few ms on the
+#: UR3 cell, a move is answered within INTERVAL + that, well inside the 0.2 s asked for.
+INTERVAL = 0.05
+#: Shortest time (s) between two console lines while a camera is being dragged.
+LOG_EVERY = 0.5
+#: Seconds between the timer's own looks at the cell's signature: a CamPlace setting changed
+#: (scene.camplace.l_d, …) sends no depsgraph update, so the handler alone would miss it.
+CHECK_EVERY = 0.5
+# Roles whose change can make the remembered state stale (their change is only checked, the cheap
+# signature comparison; a result camera's move is evaluated).
+_WATCHED = set(results.CELL_ROLES) | {results.RESULT_ROLE}
+
+
+@dataclass(eq=False)
+class LiveBase:
+    """What a plan or evaluation left for live updates (no bpy data: names and arrays only).
+
+    ``prepared`` (:class:`core.planner.Prepared`) and ``importance``
+    (:class:`core.importance.ImportanceMap`) are the run's; ``signature`` the cell's signature
+    (:func:`results.cell_signature`) when the run's result was written; ``source`` says which run.
+    """
+
+    prepared: object
+    importance: object
+    signature: str
+    source: str
+    weights: np.ndarray = field(init=False)
+    #: {camera position bytes: Prepared whose table is that one position's sight lines}
+    tables: OrderedDict = field(default_factory=OrderedDict)
+    #: {pose bytes (position, forward, up): (S,) bool seen by that pose}
+    rows: OrderedDict = field(default_factory=OrderedDict)
+
+    def __post_init__(self):
+        # importance of every support pair, as core.planner.evaluate gathers it (float64)
+        self.weights = self.prepared.support.gather(self.importance.importance).astype(np.float64)
+        self.total = float(self.weights.sum())
+
+    def seen_of(self, pose) -> np.ndarray:
+        """(S,) bool: the support pairs ``pose`` sees — :meth:`core.planner.Prepared.seen`.
+
+        Sight lines depend on the camera's position only, its orientation only picks the pairs
+        inside the frustum; so each position's occlusion table is traced once (the visibility
+        method's own ``trace``, as ``seen(poses)`` without rows does) and kept: turning a camera
+        (R) costs a frustum test, moving it (G) one position's sight lines.  ``paper`` has no
+        table and traces every pose.
+        """
+        key = np.asarray(pose.position + pose.forward + pose.up, float).tobytes()
+        row = _lru_get(self.rows, key)
+        if row is not None:
+            return row
+        prepared = self.prepared
+        if not prepared.method.traces_candidates:
+            row = prepared.seen([pose])[0]
+        else:
+            where = np.asarray(pose.position, float).tobytes()
+            one = _lru_get(self.tables, where)
+            if one is None:
+                cell = prepared.cell
+                table = prepared.method.trace(cell, prepared.support, np.asarray(pose.position, float).reshape(1, 3),
+                                              prepared.state, cell.planner.threads)
+                # its own memo: optimizers key derived data on the table, which differs here
+                one = dataclasses.replace(prepared, table=table, memo={})
+                _lru_put(self.tables, where, one, KEEP_POSITIONS)
+            row = one.seen([pose], rows=[0])[0]
+        _lru_put(self.rows, key, row, KEEP_POSES)
+        return row
+
+    def evaluate(self, poses, names):
+        """(coverage, [(name, gain, cumulative coverage)], seen (S,) bool) of the camera set, as
+        :func:`core.planner.evaluate` computes them (each camera's marginal gain in list order)."""
+        seen_all = np.zeros(self.prepared.support.pairs, bool)
+        cameras = []
+        for name, pose in zip(names, poses):
+            seen = self.seen_of(pose)
+            new = seen & ~seen_all
+            seen_all |= seen
+            cameras.append((name, float(self.weights[new].sum()) / self.total,
+                            float(self.weights[seen_all].sum()) / self.total))
+        return relative_coverage(self.weights, seen_all), cameras, seen_all
+
+
+#: Kept sight-line tables (one per camera position, S / 8 bytes each: 47 kB for the UR3 cell)
+#: and seen rows (S bytes each) — enough for a few cameras moved back and forth.
+KEEP_POSITIONS = 32
+KEEP_POSES = 64
+
+
+def _lru_get(cache: OrderedDict, key):
+    value = cache.get(key)
+    if value is not None:
+        cache.move_to_end(key)
+    return value
+
+
+def _lru_put(cache: OrderedDict, key, value, size: int) -> None:
+    cache[key] = value
+    while len(cache) > size:
+        cache.popitem(last=False)
+
+
+@dataclass(eq=False)
+class LiveState:
+    """The live coverage of this Blender session (module-level :data:`STATE`).
+
+    Fractions are 0..1, times in seconds (``time.perf_counter``).
+    """
+
+    base: LiveBase | None = None
+    pending_since: float | None = None   # the first change not yet evaluated
+    message: str = ""                    # why no numbers are shown (empty when they hold)
+    coverage: float = 0.0
+    cameras: list = field(default_factory=list)   # [(object name, gain, cumulative coverage)]
+    seen: np.ndarray | None = None       # (S,) bool: support pairs the cameras see
+    poses_key: bytes = b""               # the world matrices the numbers are for
+    latency: float = 0.0                 # change seen → numbers ready, of the last update
+    max_latency: float = 0.0             # the largest since live coverage was switched on
+    compute_seconds: float = 0.0         # evaluation alone, of the last update
+    updates: int = 0
+    version: int = 0                     # bumped with every new result (the overlay rebuilds)
+    last_log: float = 0.0
+    last_check: float = 0.0
+
+    def clear_numbers(self, message: str) -> None:
+        changed = self.seen is not None or message != self.message
+        self.message, self.coverage, self.cameras, self.seen, self.poses_key = message, 0.0, [], None, b""
+        if changed:
+            self.version += 1
+
+
+STATE = LiveState()
+
+
+def remember(scene, run, source: str) -> None:
+    """Keep ``run``'s prepared state (a :class:`core.pipeline.PlanRun` just written to ``scene``)
+    for live updates; main thread, after the result was recorded."""
+    STATE.base = LiveBase(run.prepared, run.importance, results.cell_signature(scene), source)
+    mark_pending()
+
+
+def forget() -> None:
+    """Drop the remembered state (e.g. the session cache was cleared)."""
+    STATE.base = None
+    STATE.clear_numbers("")
+    mark_pending()
+
+
+def mark_pending() -> None:
+    """Note that something changed; the timer evaluates it (cheap: safe inside any handler)."""
+    if STATE.pending_since is None:
+        STATE.pending_since = time.perf_counter()
+
+
+def camera_poses(objs):
+    """(poses, names, key) of camera objects from their world location and rotation; ``key`` is the
+    bytes of their world matrices (what the numbers were computed for)."""
+    poses, names, mats = [], [], []
+    for obj in objs:
+        mw = obj.matrix_world
+        loc, rot, _ = mw.decompose()
+        poses.append(pose_from_quaternion(tuple(loc), tuple(rot)))
+        names.append(obj.name)
+        mats.append([v for row in mw for v in row])
+    return poses, names, np.asarray(mats, float).tobytes()
+
+
+def update(scene) -> bool:
+    """Evaluate the scene's result cameras now if something is pending; True when numbers changed.
+
+    Main thread only (the timer calls it; tests call it directly).  Never writes to ``scene``.
+    """
+    if STATE.pending_since is None:
+        return False
+    if not scene.camplace.live_coverage:
+        STATE.pending_since = None
+        return False
+    if compute.ACTIVE_JOBS:
+        # the worker thread uses the prepared state and will replace it: wait, keep it pending,
+        # and count the latency from the run's end (the panel says it is paused meanwhile)
+        STATE.pending_since = time.perf_counter()
+        return False
+    started = STATE.pending_since
+    STATE.pending_since = None
+    cams = results.result_cameras(scene)
+    base = STATE.base
+    if not cams:
+        STATE.clear_numbers("No planned cameras: press Plan Cameras")
+        return False
+    if base is None:
+        STATE.clear_numbers("Nothing prepared in this session: press Plan Cameras (or Evaluate) once; "
+                            "the session cache keeps it quick")
+        return False
+    if results.cell_signature(scene) != base.signature:
+        STATE.clear_numbers("The cell or the settings changed since the last plan: re-plan (Plan Cameras) "
+                            "to update the live coverage")
+        return False
+    poses, names, key = camera_poses(cams)
+    if key == STATE.poses_key and STATE.seen is not None and not STATE.message:
+        return False   # e.g. a frame change or a cell object touched without a real change
+    t0 = time.perf_counter()
+    coverage, per_camera, seen = base.evaluate(poses, names)
+    done = time.perf_counter()
+    STATE.message = ""
+    STATE.coverage = float(coverage)
+    STATE.cameras = per_camera
+    STATE.seen, STATE.poses_key = seen, key
+    STATE.compute_seconds, STATE.latency = done - t0, done - started
+    STATE.max_latency = max(STATE.max_latency, STATE.latency)
+    STATE.updates += 1
+    STATE.version += 1
+    if done - STATE.last_log >= LOG_EVERY:
+        STATE.last_log = done
+        print(f"CamPlace live: coverage {100 * STATE.coverage:.2f} % of {len(cams)} camera(s); "
+              f"evaluation {1000 * STATE.compute_seconds:.1f} ms, move → numbers {1000 * STATE.latency:.1f} ms")
+    return True
+
+
+def _redraw() -> None:
+    wm = bpy.context.window_manager
+    for window in (wm.windows if wm is not None else ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+
+
+def tick():
+    """The timer: evaluate what is pending, redraw the 3D views when the numbers changed."""
+    try:
+        scene = bpy.context.scene
+        before = STATE.version
+        now = time.perf_counter()
+        if scene is not None and scene.camplace.live_coverage and now - STATE.last_check >= CHECK_EVERY:
+            # the periodic look: update() compares the signature (and finds the poses unchanged)
+            STATE.last_check = now
+            if STATE.base is not None or STATE.message:
+                mark_pending()
+        if scene is not None:
+            update(scene)
+        if STATE.version != before:   # new numbers or a new message: the sidebar and overlay show them
+            _redraw()
+    except Exception as exc:   # a timer that raises is dropped by Blender: keep running, say why
+        traceback.print_exc()
+        STATE.clear_numbers(f"Live coverage failed: {type(exc).__name__}: {exc} (see the console)")
+    return INTERVAL
+
+
+@persistent
+def _on_depsgraph(scene, depsgraph):
+    """Only notes that a watched object or the scene changed (never computes here)."""
+    if not scene.camplace.live_coverage:
+        return
+    for u in depsgraph.updates:
+        data = u.id
+        if isinstance(data, bpy.types.Object):
+            if role(data) in _WATCHED:
+                mark_pending()
+                return
+        elif isinstance(data, bpy.types.Scene):
+            mark_pending()
+            return
+
+
+@persistent
+def _on_reset(*_args):
+    """After an undo, redo or file load the cameras may have jumped: evaluate them again."""
+    STATE.poses_key = b""
+    mark_pending()
+
+
+def on_toggle(settings, context):
+    """``scene.camplace.live_coverage`` changed: start from a fresh evaluation and maximum."""
+    STATE.max_latency = 0.0
+    STATE.poses_key = b""
+    mark_pending()
+
+
+# ---------------------------------------------------------------------------------------------
+# the voxel overlay
+
+def step_of_frame(scene, frame=None) -> int:
+    """The cycle step a frame shows (as the importance display and the renders map frames)."""
+    frames = cycle_frames(scene)[0]
+    frame = scene.frame_current if frame is None else frame
+    per = float(frames[1] - frames[0]) if len(frames) > 1 else 1.0
+    return int(min(max(np.floor((frame - frames[0]) / per), 0), len(frames) - 1))
+
+
+def display_voxels(scene, step=None):
+    """(covered centres (n, 3), uncovered centres (m, 3)) in m of the voxels with importance > 0 at
+    ``step`` (default: the current frame's), or None while no live numbers hold — what the overlay
+    draws."""
+    base = STATE.base
+    if base is None or STATE.seen is None:
+        return None
+    support = base.prepared.support
+    step = step_of_frame(scene) if step is None else step
+    sl = support.step_slice(step)
+    keep = base.weights[sl] > 0
+    flat, seen = support.voxels[sl][keep], STATE.seen[sl][keep]
+    centres = base.prepared.cell.grid.centers_of(flat)
+    return centres[seen], centres[~seen]
+
+
+# Unit cube as 12 triangles (36 corners of ±0.5).
+_CUBE = np.array([[(c >> 2) & 1, (c >> 1) & 1, c & 1] for c in range(8)], float) - 0.5
+_CUBE_TRIS = np.array([0, 1, 3, 0, 3, 2, 4, 6, 7, 4, 7, 5, 0, 4, 5, 0, 5, 1,
+                       2, 3, 7, 2, 7, 6, 0, 2, 6, 0, 6, 4, 1, 5, 7, 1, 7, 3])
+
+
+def cube_triangles(centres, edge: float) -> np.ndarray:
+    """Triangle corners (36 n, 3) float32 of cubes of ``edge`` m around ``centres`` (n, 3)."""
+    corners = _CUBE[_CUBE_TRIS] * edge
+    return (centres[:, None, :] + corners[None]).reshape(-1, 3).astype(np.float32)
+
+
+_DRAW_HANDLE = None
+_BATCHES = {"key": None, "batches": ()}
+
+
+def _draw_overlay():
+    context = bpy.context
+    scene = context.scene
+    if scene is None or not scene.camplace.live_coverage or STATE.base is None:
+        return
+    step = step_of_frame(scene)
+    key = (STATE.version, step, id(STATE.base))
+    if _BATCHES["key"] != key:
+        import gpu
+        from gpu_extras.batch import batch_for_shader
+
+        voxels = display_voxels(scene, step)
+        batches = []
+        if voxels is not None:
+            size = float(STATE.base.prepared.cell.grid.voxel_size)
+            shader = gpu.shader.from_builtin("UNIFORM_COLOR")
+            # covered: small and faint; uncovered: larger and strong, so a gap stands out
+            for centres, rgb, alpha, edge in ((voxels[0], COVERED, 0.35, 0.45 * size),
+                                              (voxels[1], UNCOVERED, 0.85, 0.8 * size)):
+                if len(centres):
+                    batches.append((shader, batch_for_shader(shader, "TRIS", {"pos": cube_triangles(centres, edge)}),
+                                    (*rgb, alpha)))
+        _BATCHES.update(key=key, batches=tuple(batches))
+    if not _BATCHES["batches"]:
+        return
+    import gpu
+
+    gpu.state.blend_set("ALPHA")
+    gpu.state.depth_test_set("LESS_EQUAL")
+    gpu.state.depth_mask_set(False)
+    for shader, batch, colour in _BATCHES["batches"]:
+        shader.bind()
+        shader.uniform_float("color", colour)
+        batch.draw(shader)
+    gpu.state.depth_mask_set(True)
+    gpu.state.depth_test_set("NONE")
+    gpu.state.blend_set("NONE")
+
+
+# ---------------------------------------------------------------------------------------------
+# the panel
+
+class CAMPLACE_PT_live(_Panel, bpy.types.Panel):
+    """Live coverage of the planned cameras while they are moved (sub-panel of Plan)."""
+    bl_idname = "CAMPLACE_PT_live"
+    bl_label = "Live Coverage"
+    bl_parent_id = "CAMPLACE_PT_results"
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.camplace, "live_coverage", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.camplace
+        if not s.live_coverage:
+            layout.label(text="Off: tick to follow camera moves")
+            return
+        if compute.ACTIVE_JOBS:
+            layout.label(text=f"Paused while {', '.join(compute.ACTIVE_JOBS)} runs", icon="TIME")
+            return
+        if STATE.message:
+            box = layout.box()
+            box.alert = True
+            from .panels import _wrap
+            for i, line in enumerate(_wrap(STATE.message, 40)):
+                box.label(text=line, icon="INFO" if i == 0 else "BLANK1")
+            return
+        if STATE.seen is None:
+            layout.label(text="Move a planned camera", icon="INFO")
+            return
+        layout.label(text=f"Coverage {100 * STATE.coverage:.2f} %", icon="HIDE_OFF")
+        col = layout.column(align=True)
+        for name, gain, cumulative in STATE.cameras:
+            short = name[len("CamPlace "):] if name.startswith("CamPlace ") else name
+            col.label(text=f"{short}: +{100 * gain:.1f} % → {100 * cumulative:.1f} %")
+        layout.label(text=f"Update {1000 * STATE.latency:.0f} ms (max {1000 * STATE.max_latency:.0f} ms)",
+                     icon="TIME")
+
+
+CLASSES = (CAMPLACE_PT_live,)
+
+_HANDLERS = ((bpy.app.handlers.depsgraph_update_post, _on_depsgraph), (bpy.app.handlers.undo_post, _on_reset),
+             (bpy.app.handlers.redo_post, _on_reset), (bpy.app.handlers.load_post, _on_reset))
+
+
+def register_extra() -> None:
+    global _DRAW_HANDLE
+    for handlers, fn in _HANDLERS:
+        if fn not in handlers:
+            handlers.append(fn)
+    if not bpy.app.timers.is_registered(tick):
+        bpy.app.timers.register(tick, first_interval=INTERVAL, persistent=True)
+    if _DRAW_HANDLE is None and not bpy.app.background:
+        _DRAW_HANDLE = bpy.types.SpaceView3D.draw_handler_add(_draw_overlay, (), "WINDOW", "POST_VIEW")
+
+
+def unregister_extra() -> None:
+    global _DRAW_HANDLE
+    for handlers, fn in _HANDLERS:
+        while fn in handlers:
+            handlers.remove(fn)
+    if bpy.app.timers.is_registered(tick):
+        bpy.app.timers.unregister(tick)
+    if _DRAW_HANDLE is not None:
+        bpy.types.SpaceView3D.draw_handler_remove(_DRAW_HANDLE, "WINDOW")
+    _DRAW_HANDLE = None
+    _BATCHES.update(key=None, batches=())
+    STATE.base = None
