@@ -17,11 +17,15 @@ operator binds them with all their inputs on the main thread and hands them to :
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
 from ..core import pipeline
-from ..core.cache import MemoryCache
+from ..core.importance import support_radius
+from ..core.planner import candidate_positions, importance_for, optimizer_named, prepare
+from ..core.planner import plan as planner_plan
+from ..core.cache import MemoryCache, geometry_key
 from ..core.errors import Cancelled
 from .colours import importance_shade
 
@@ -34,13 +38,108 @@ ACTIVE_JOBS = {}
 
 
 def clear_cache() -> None:
-    """Empty the session cache."""
+    """Empty the session cache (and the kept importance map)."""
     CACHE.clear()
+    _LAST.update(cell=None, key=None)
+    with _IMPORTANCE_LOCK:
+        _IMPORTANCE.update(key=None, occupancy=None, map=None)
+
+
+#: Seconds of each stage of the last plan, for the console line and scripts/live_profile.py:
+#: ``extract`` and ``write`` (main thread, set by the operator), ``prepare``, ``importance``,
+#: ``selection`` (worker thread) and ``total`` (the worker's part).
+LAST_TIMINGS = {}
+
+# The last importance map and what it was computed from (see _importance_of).
+_IMPORTANCE = {"key": None, "occupancy": None, "map": None}
+
+
+def _importance_of(prepared):
+    """:func:`core.planner.importance_for` of ``prepared``, reused while its inputs are the same.
+
+    The importance map depends on the occupancy (kept by the session cache: the same object while
+    the geometry is unchanged), the grid, the cycle's times, the importance parameters, access
+    planes and worker zones — not on the camera, its count or the target — so a re-plan after a
+    camera-count change skips it (UR3 sample: ~0.7 s of FFTs).  The occupancy is compared by
+    identity and held here, so its id cannot be reused by another one.
+    """
+    cell = prepared.cell
+    key = (id(prepared.occupancy), repr(cell.grid), np.asarray(cell.times, float).tobytes(), repr(cell.importance),
+           repr(cell.access_planes), repr(cell.worker_zones))
+    with _IMPORTANCE_LOCK:
+        if _IMPORTANCE["key"] == key and _IMPORTANCE["occupancy"] is prepared.occupancy:
+            return _IMPORTANCE["map"]
+    imp = importance_for(prepared)
+    with _IMPORTANCE_LOCK:
+        _IMPORTANCE.update(key=key, occupancy=prepared.occupancy, map=imp)
+    return imp
+
+
+_IMPORTANCE_LOCK = threading.Lock()
+
+
+# The cell and cache key of the last plan (see _prepare).
+_LAST = {"cell": None, "key": None}
+
+
+def _same_geometry(a, b) -> bool:
+    """True when cells ``a`` and ``b`` agree in everything :func:`core.cache.geometry_key` covers.
+
+    The hazards are compared by identity: :func:`.extract.extract_workcell` hands back the very
+    HazardBody of the last extraction for a rigid hazard whose mesh and matrices at every sampled
+    frame are unchanged, so the (T, V, 3) vertices need not be hashed again (UR3 sample: 197 MB of
+    float64, ~0.2 s in geometry_key).  The rest is compared by value.
+    """
+    if len(a.hazards) != len(b.hazards) or any(x is not y for x, y in zip(a.hazards, b.hazards)):
+        return False
+    if a.grid != b.grid or not np.array_equal(a.times, b.times) or a.camera.far != b.camera.far:
+        return False
+    if a.planner.visibility != b.planner.visibility or len(a.static) != len(b.static):
+        return False
+    if any(not (np.array_equal(x.vertices, y.vertices) and np.array_equal(x.faces, y.faces))
+           for x, y in zip(a.static, b.static)):
+        return False
+    return np.array_equal(candidate_positions(a)[0], candidate_positions(b)[0])
+
+
+def _prepare(cell, progress):
+    """:func:`core.pipeline.prepare_cell` (session cache, candidates traced) — without hashing the
+    geometry again when it is the last plan's (:func:`_same_geometry`): the last plan's cache key
+    is looked up instead, and a hit whose support is wide enough for the importance thresholds and
+    that holds the candidates' table is used as prepare_cell uses it.  Anything else (a miss, an
+    evicted entry, a wider support needed) goes through prepare_cell."""
+    last_cell, key = _LAST["cell"], _LAST["key"]
+    hit = CACHE.get(key) if last_cell is not None and _same_geometry(last_cell, cell) else None
+    if hit is not None and hit.table is not None and hit.radius + 1e-12 >= support_radius(cell.importance):
+        prepared = prepare(cell, progress, occupancy=hit.occupancy, table=hit.table, support=hit.support,
+                           state=hit.state)
+        prepared.timings["cache"] = "hit"
+        return prepared
+    prepared = pipeline.prepare_cell(cell, CACHE, progress, True)
+    # the key prepare_cell stored the state under (hashed once more here, on this slow path only)
+    _LAST.update(cell=cell, key=geometry_key(cell, prepared.candidates))
+    return prepared
 
 
 def plan(cell, optimizer: str, progress=None):
-    """:class:`core.pipeline.PlanRun` of a plan of ``cell`` with its planner settings."""
-    return pipeline.plan_cell(cell, optimizer, cache=CACHE, progress=progress)
+    """:class:`core.pipeline.PlanRun` of a plan of ``cell`` with its planner settings.
+
+    The steps of :func:`core.pipeline.plan_cell` (prepare through the session cache, importance,
+    selection), with the geometry check of :func:`_prepare` and the importance map kept between
+    runs (:func:`_importance_of`): a re-plan after a camera-count or importance change repeats
+    neither the scene's extraction, the cache key nor (count change) the importance map.
+    """
+    t0 = time.perf_counter()
+    opt = optimizer_named(optimizer)
+    prepared = _prepare(cell, progress)
+    t1 = time.perf_counter()
+    imp = _importance_of(prepared)
+    t2 = time.perf_counter()
+    result = planner_plan(prepared, imp, progress=progress, optimizer=opt)
+    t3 = time.perf_counter()
+    result.timings["total"] = t3 - t0
+    LAST_TIMINGS.update(prepare=t1 - t0, importance=t2 - t1, selection=t3 - t2, total=t3 - t0)
+    return pipeline.PlanRun(cell, prepared, imp, result)
 
 
 def evaluate(cell, poses, names, progress=None):

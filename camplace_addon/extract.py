@@ -31,6 +31,7 @@ next voxel layer.  Moving hazards are still only as exact as Blender's float32 e
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -111,6 +112,37 @@ def _order(obj):
 
 def _mesh_arrays(obj, depsgraph):
     """World vertices (V, 3) float64 and triangles (F, 3) int64 of an object's evaluated mesh."""
+    co, tri = _local_arrays(obj, depsgraph)
+    return _world(co, np.array(obj.evaluated_get(depsgraph).matrix_world, float)), tri.astype(np.int64)
+
+
+# Parent types that deform the child's mesh without a modifier of its own (Blender's "virtual
+# modifiers"): such a child is not rigid.
+_DEFORMING_PARENTS = ("ARMATURE", "LATTICE", "CURVE")
+
+
+def is_rigid(obj) -> bool:
+    """True when the object's evaluated mesh is its own mesh at every frame, so only its world
+    matrix moves it: no modifiers, no shape keys, no animated mesh data, no deforming parent.
+
+    Extraction reads such a mesh once and moves it by its world matrix at each frame, which gives
+    the very numbers reading the evaluated mesh at every frame gives (the same float32 vertices
+    times the same float64 matrix) without copying it out of Blender 70 times.
+    """
+    if obj.type != "MESH" or len(obj.modifiers) or obj.data.shape_keys is not None:
+        return False
+    if obj.data.animation_data is not None:
+        return False
+    parent = obj
+    while parent is not None:
+        if parent.parent is not None and parent.parent_type in _DEFORMING_PARENTS:
+            return False
+        parent = parent.parent
+    return True
+
+
+def _local_arrays(obj, depsgraph):
+    """Local vertices (V, 3) float32 and triangles (F, 3) int32 of an object's evaluated mesh."""
     ev = obj.evaluated_get(depsgraph)
     mesh = ev.to_mesh()
     try:
@@ -119,11 +151,52 @@ def _mesh_arrays(obj, depsgraph):
         mesh.vertices.foreach_get("co", co)
         tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
         mesh.loop_triangles.foreach_get("vertices", tri)
-        mw = np.array(ev.matrix_world, float)
     finally:
         ev.to_mesh_clear()
-    verts = np.round(co.reshape(-1, 3).astype(np.float64) @ mw[:3, :3].T + mw[:3, 3], ROUND)
-    return verts, tri.reshape(-1, 3).astype(np.int64)
+    return co.reshape(-1, 3), tri.reshape(-1, 3)
+
+
+def _world(co, mw):
+    """World vertices (V, 3) float64 of float32 local ``co`` under the 4 × 4 matrix ``mw``, rounded
+    as every mesh CamPlace extracts is (the same operations as :func:`_mesh_arrays`)."""
+    return np.round(co.astype(np.float64) @ mw[:3, :3].T + mw[:3, 3], ROUND)
+
+
+#: {object name: (mesh fingerprint, world matrices (T, 4, 4), HazardBody)} of the rigid hazards of
+#: the last extraction.  A re-plan whose hazards have the same mesh and the same matrix at every
+#: sampled frame gets the very same HazardBody back (exact: the same numbers from the same inputs),
+#: which lets :mod:`.compute` see that the geometry is unchanged without hashing it again.  The
+#: arrays are the ones the session's cell already holds, so this keeps no second copy while the
+#: cell lives.
+_RIGID = {}
+
+
+def _mesh_fingerprint(mesh) -> str:
+    """Digest of a mesh's vertex coordinates and face corners (what a rigid hazard's shape is)."""
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    h = hashlib.sha1(co.tobytes())
+    h.update(corners.tobytes())
+    h.update(sizes.tobytes())
+    return h.hexdigest()
+
+
+def _rigid_body(obj, depsgraph, matrices):
+    """The HazardBody of a rigid hazard from its world matrices (T, 4, 4) at the sampled frames:
+    its mesh (read once) moved by each — or the last extraction's body when nothing changed."""
+    fingerprint = _mesh_fingerprint(obj.data)
+    name = cell_name(obj)
+    last = _RIGID.get(obj.name)
+    if last is not None and last[0] == fingerprint and last[2].name == name and np.array_equal(last[1], matrices):
+        return last[2]
+    co, tri = _local_arrays(obj, depsgraph)
+    body = wc.HazardBody(name, np.stack([_world(co, m) for m in matrices]), tri.astype(np.int64))
+    _RIGID[obj.name] = (fingerprint, matrices, body)
+    return body
 
 
 def cycle_frames(scene):
@@ -212,11 +285,18 @@ def extract_workcell(context, scene=None):
     per_obj = {o.name: [] for o in hazard_objs}
     faces = {}
     static = []
+    # Rigid hazards (most robots: one mesh per link) need only their world matrix per frame; their
+    # mesh is read once (see _rigid_body).  Others are read from the evaluated mesh at every frame.
+    rigid = {o.name: is_rigid(o) for o in hazard_objs}
+    matrices = {name: [] for name, yes in rigid.items() if yes}
     try:
         for f in frames:
             _set_frame(scene, float(f))
             dg = context.evaluated_depsgraph_get()
             for obj in hazard_objs:
+                if rigid[obj.name]:
+                    matrices[obj.name].append(np.array(obj.evaluated_get(dg).matrix_world, float))
+                    continue
                 v, tri = _mesh_arrays(obj, dg)
                 if obj.name not in faces:
                     faces[obj.name] = tri
@@ -230,9 +310,15 @@ def extract_workcell(context, scene=None):
     dg = context.evaluated_depsgraph_get()
     hazards = []
     for obj in hazard_objs:
-        if len(faces[obj.name]) == 0:
+        if rigid[obj.name]:
+            body = _rigid_body(obj, dg, np.stack(matrices[obj.name]))
+        else:
+            body = wc.HazardBody(cell_name(obj), np.stack(per_obj[obj.name]), faces[obj.name])
+        if len(body.faces) == 0:
             raise CellError(f"hazard {obj.name!r} has no faces; mark a mesh with faces as hazard")
-        hazards.append(wc.HazardBody(cell_name(obj), np.stack(per_obj[obj.name]), faces[obj.name]))
+        hazards.append(body)
+    for name in [n for n in _RIGID if n not in rigid]:   # objects no longer hazards
+        del _RIGID[name]
     for obj in _objects(scene, "STATIC"):
         if obj.type == "MESH":
             v, tri = _mesh_arrays(obj, dg)

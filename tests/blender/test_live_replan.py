@@ -1,0 +1,119 @@
+"""The in-memory re-plan (issue 13): rigid hazards are read once and moved by their matrices, an
+unchanged hazard comes back as the same HazardBody, and a re-plan after a camera-count or
+importance change reuses the prepared state (and, for the count, the importance map) — with the
+very plan a fresh run computes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bpy
+
+from .helpers import Installed
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "tests" / "data" / "arm2_cell.toml"
+A = Installed("camplace_addon")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def addon(installed_extension):
+    return installed_extension
+
+
+@pytest.fixture
+def arm2():
+    A.compute.clear_cache()
+    A.extract._RIGID.clear()
+    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
+    return bpy.context.scene
+
+
+def _extract():
+    return A.extract.extract_workcell(bpy.context)
+
+
+def _hazard(scene):
+    return A.extract.hazard_objects(scene)[0]
+
+
+def test_rigid_hazards_give_the_per_frame_meshes_exactly(arm2, monkeypatch):
+    assert all(A.extract.is_rigid(o) for o in A.extract.hazard_objects(arm2))
+    fast = _extract()
+    monkeypatch.setattr(A.extract, "is_rigid", lambda obj: False)   # every mesh read at every frame
+    slow = _extract()
+    assert [h.name for h in fast.hazards] == [h.name for h in slow.hazards]
+    for a, b in zip(fast.hazards, slow.hazards):
+        assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+        assert a.vertices.dtype == b.vertices.dtype and a.faces.dtype == b.faces.dtype
+
+
+def test_an_unchanged_hazard_is_the_same_body_and_a_changed_one_is_new(arm2):
+    first = _extract()
+    again = _extract()
+    assert all(a is b for a, b in zip(first.hazards, again.hazards))
+    obj = _hazard(arm2)
+    # a new keyframe (no depsgraph tag needed: the matrices at every sampled frame are compared)
+    arm2.frame_set(3)
+    obj.location.x += 0.1
+    obj.keyframe_insert("location", frame=3)
+    arm2.frame_set(1)
+    moved = _extract()
+    assert moved.hazards[0] is not first.hazards[0]
+    assert not np.array_equal(moved.hazards[0].vertices, first.hazards[0].vertices)
+    assert all(a is b for a, b in zip(first.hazards[1:], moved.hazards[1:]))
+    # the mesh itself edited, matrices unchanged
+    obj.data.vertices[0].co.z += 0.05
+    edited = _extract()
+    assert edited.hazards[0] is not moved.hazards[0]
+    assert not np.array_equal(edited.hazards[0].vertices, moved.hazards[0].vertices)
+
+
+def test_a_modifier_makes_a_hazard_read_per_frame(arm2):
+    obj = _hazard(arm2)
+    before = _extract().hazards[0].vertices
+    mod = obj.modifiers.new("push", "DISPLACE")
+    mod.strength = 0.05
+    assert not A.extract.is_rigid(obj)
+    after = _extract().hazards[0].vertices
+    assert after.shape == before.shape and np.abs(after - before).max() > 0.01
+
+
+def _plan_of(scene):
+    s = scene.camplace
+    return [(r.camera, round(r.gain, 6), round(r.coverage, 6)) for r in s.results], \
+        [tuple(round(v, 6) for row in o.matrix_world for v in row) for o in A.results.result_cameras(scene)]
+
+
+@pytest.mark.parametrize("change", ["max_cameras", "w_d"])
+def test_a_re_plan_reuses_the_state_and_gives_a_fresh_runs_plan(arm2, change, monkeypatch):
+    s = arm2.camplace
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    first = A.compute.CACHE.get(A.compute._LAST["key"])
+    imp_first = A.compute._IMPORTANCE["map"]
+    hits = A.compute.CACHE.hits
+    hashed = []
+    real_key = A.compute.pipeline.geometry_key
+    for module in (A.compute.pipeline, A.compute):
+        monkeypatch.setattr(module, "geometry_key", lambda *a: hashed.append(1) or real_key(*a))
+    if change == "max_cameras":
+        s.max_cameras = 2
+    else:
+        s.w_d = 0.5
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    again = A.live.STATE.base.prepared   # the re-plan's prepared state, kept for live coverage
+    assert again.occupancy is first.occupancy and again.table is first.table and again.timings["cache"] == "hit"
+    assert A.compute.CACHE.hits == hits + 1
+    assert not hashed, "the geometry key was computed although the geometry is unchanged"
+    # the importance map is kept for a count change and recomputed for an importance change
+    assert (A.compute._IMPORTANCE["map"] is imp_first) == (change == "max_cameras")
+    reused = _plan_of(arm2)
+    assert set(A.compute.LAST_TIMINGS) >= {"extract", "prepare", "importance", "selection", "write"}
+    A.compute.clear_cache()
+    A.extract._RIGID.clear()
+    assert bpy.ops.camplace.plan() == {"FINISHED"}
+    assert _plan_of(arm2) == reused
