@@ -13,7 +13,7 @@ Members (built in this file from the loaded UR3 Workcell; nothing new in the cel
   z limits; cameras may go on a front and a rear rail along the line (the UR3 cell's front bar
   extended), two ceiling rails and the UR3 cell's two side posts at every table, all at 0.05 m
   spacing: line3 (6 m x 4 m, three robots) has 10,014 candidates.
-- ``line4`` .. ``line8`` (estimate members): the same layout with more robots. Their cell,
+- ``line4`` .. ``line6`` (estimate members): the same layout with more robots. Their cell,
   occupancy and support are computed (exact pair counts), the rest of the plan is not run: its
   peak memory is :func:`camplace.budget.plan_memory` (what ``camplace info`` prints) and its
   time is extrapolated from the largest measured member (see :func:`extrapolate`).
@@ -61,7 +61,7 @@ DEPTH = 4.0
 SPACING = 0.05
 #: Robots of the measured line members and of the estimate-only ones.
 MEASURED_LINES = (1, 2, 3)
-ESTIMATED_LINES = (4, 5, 6, 7, 8)
+ESTIMATED_LINES = (4, 5, 6)
 #: Bytes the "fits in 24 GB" question is asked about (the machine's size as the issue states it;
 #: its MemTotal is 25.3e9 B, and the OS and other users need part of it).
 FIT_BYTES = 24e9
@@ -105,7 +105,7 @@ def line_cell(base, robots: int, memory_limit_gb: float, spacing: float = SPACIN
     hazards, static = [], []
     for k, dx in enumerate(xs):
         offset = np.array([dx, 0.0, 0.0])
-        shift = int(round(k * steps / robots))
+        shift = round(k * steps / robots)
         for b in base.hazards:
             hazards.append(HazardBody(f"r{k}/{b.name}", np.roll(b.vertices, shift, axis=0) + offset, b.faces))
         for m in base.static:
@@ -258,7 +258,7 @@ def run_child(name: str, base_path: Path, memory_limit_gb: float, estimate_only:
     support = build_support(cell.grid, occupancy, radius)
     end("support")
     counts = cell_counts(cell, support, radius=radius)
-    info.update(support_pairs=support.pairs, support_union=int(len(support.union)),
+    info.update(support_pairs=support.pairs, support_union=len(support.union),
                 max_step_pairs=counts.max_step_pairs, threads=counts.threads,
                 # What the sight-line stage traces at most: every candidate to every union voxel
                 # (static pass) and to every pair of every step (hazard pass), as core.budget counts.
@@ -320,7 +320,7 @@ def run_member(name: str, args, estimate_only: bool = False) -> dict:
         load0 = os.getloadavg()
         t0 = time.perf_counter()
         try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, check=False)
         except subprocess.TimeoutExpired:
             return {"member": name, "kind": "failed", "error": f"over the time limit of {args.timeout} s",
                     "loadavg_start": load0}
@@ -393,8 +393,8 @@ def markdown_tables(results: dict) -> str:
     """The counts, time and memory tables of docs/scaling.md from a results dict (extrapolated
     times in italics with a ~, estimate-only memory without a measured whole-plan peak)."""
     recs = [r for r in results["members"] if "counts" in r]
-    rows = ["| member | kind | robots | grid (m) | voxels | steps | hazard triangles | candidates | support pairs "
-            "| union voxels | rays C·(S+U) |", "|" + "---|" * 11]
+    rows = [("| member | kind | robots | grid (m) | voxels | steps | hazard triangles | candidates | support pairs "
+             "| union voxels | rays C·(S+U) |"), "|" + "---|" * 11]
     for r in recs:
         c = r["counts"]
         g = "×".join(f"{v:g}" for v in c["grid_m"])
@@ -419,8 +419,8 @@ def markdown_tables(results: dict) -> str:
         rows.append(f"| {r['member']} | " + " | ".join(cell(st.get(k)) for k in STAGES[1:])
                     + f" | {'*~' + tot + '*' if extra else tot} | {r['loadavg_start'][0]:.1f} → {r['loadavg_end'][0]:.1f} |")
     out += ["\n".join(rows), ""]
-    rows = ["| member | measured peak RSS (GB) | estimated peak (GB) | measured / estimate | largest stage (est.) "
-            "| sight-line stage measured / est. (GB) | candidates that fit 24 GB (est.) |", "|" + "---|" * 7]
+    rows = [("| member | measured peak RSS (GB) | estimated peak (GB) | measured / estimate | largest stage (est.) "
+             "| sight-line stage measured / est. (GB) | candidates that fit 24 GB (est.) |"), "|" + "---|" * 7]
     for r in recs:
         est = r["estimate_bytes"]
         top = max(est, key=est.get)
@@ -431,7 +431,7 @@ def markdown_tables(results: dict) -> str:
         whole = r["kind"] == "measured"
         rows.append(f"| {r['member']} | {peak:.2f}{'' if whole else ' (cell, occupancy, support only)'} "
                     f"| {r['estimate_peak_bytes'] / 1e9:.2f} | {peak * 1e9 / r['estimate_peak_bytes']:.2f}"
-                    f"{'' if whole else ' (partial)'} | {top} | {meas_sl} | {r['counts']['candidates_fitting']:,} |")
+                    f"{'' if whole else ' (partial)'} | {top} | {meas_sl} | {r['counts'].get('candidates_fitting', 0):,} |")
     out.append("\n".join(rows))
     return "\n".join(out)
 
@@ -526,10 +526,14 @@ def main(argv=None) -> int:
     results = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine(), "base": str(args.base),
                "memory_limit_gb": args.memory_limit_gb, "loadavg_start": [round(x, 2) for x in os.getloadavg()],
                "git_head": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                                          capture_output=True, text=True).stdout.strip(),
+                                          capture_output=True, text=True, check=False).stdout.strip(),
                # Uncommitted changes to core/ (others work in the same tree) that this run measured.
                "core_uncommitted": subprocess.run(["git", "-C", str(ROOT), "status", "--short", "core"],
-                                                  capture_output=True, text=True).stdout.split("\n")[:-1],
+                                                  capture_output=True, text=True, check=False).stdout.split("\n")[:-1],
+               # Which versions of the files that set the costs were measured (blob ids, `git hash-object`).
+               "core_blobs": {f: subprocess.run(["git", "-C", str(ROOT), "hash-object", f], capture_output=True,
+                                                text=True, check=False).stdout.strip()
+                              for f in ("core/sight_lines.py", "core/obstacles.py", "core/budget.py", "core/planner.py")},
                "members": []}
     def report(rec):
         results["members"].append(rec)
