@@ -90,6 +90,30 @@ def _dask():
     return distributed
 
 
+#: Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which also switches off glibc's
+#: adaptive mmap threshold: every large temporary array is then mapped and unmapped afresh.
+#: Measured on the UR3 cell, one scoring round's per-step rows inside such a worker: 1.8 s CPU,
+#: 1.3 s with the variable unset (as in a plain process). Local clusters unset it.
+_WORKER_ENV = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
+def local_cluster(workers: int, **kw):
+    """A ``distributed.LocalCluster`` of ``workers`` processes with one thread each, no dashboard,
+    quiet logs, and glibc's own allocator settings in the workers (see ``_WORKER_ENV``)."""
+    distributed = _dask()
+    import logging
+
+    import dask
+
+    # ":0": the scheduler's HTTP endpoint (and a dashboard, where bokeh is installed) on a free port, not
+    # 8787, which a second cluster on the machine would find taken.
+    options = dict(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                   silence_logs=logging.ERROR)
+    options.update(kw)
+    with dask.config.set(_WORKER_ENV):
+        return distributed.LocalCluster(**options)
+
+
 @contextlib.contextmanager
 def connect(spec: str, timeout: float = 10.0):
     """A ``distributed.Client`` for ``spec`` (see :func:`parse_scheduler`), closed on exit; a
@@ -98,13 +122,10 @@ def connect(spec: str, timeout: float = 10.0):
     its first worker may take to join) before the one-line CellError."""
     kind, value = parse_scheduler(spec)
     distributed = _dask()
-    import logging
-
     cluster = None
     try:
         if kind == "local":
-            cluster = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+            cluster = local_cluster(value)
             client = distributed.Client(cluster, timeout=timeout)
         else:
             try:
@@ -294,7 +315,9 @@ class DistributedVisibility:
         #: What the workers hold for the last table traced or scattered: the table (identity is
         #: the check), the scattered cell/support, and the shard futures by layout.
         self._held = None
-        #: Seconds spent per part (trace, gather, join, score), for the benchmark.
+        #: Wall seconds per part: scatter (cell and support to every worker, with the geometry
+        #: key), trace (scatter included), gather (shards to the client, assembled), score (all
+        #: score calls), for the benchmark.
         self.timings: dict = {}
 
     # The frustum test of the base method (the optimizers look for it to unpack table bits).
@@ -369,6 +392,7 @@ class DistributedVisibility:
         self._release()
         cell_f, support_f = self._scatter_common(cell, support)
         occ_f = self.client.scatter(occupancy, broadcast=True, hash=False) if occupancy is not None else None
+        self.timings["scatter"] = time.perf_counter() - t0
         workers = self._workers()
         futures = []
         for sh in layout:
@@ -522,4 +546,5 @@ def _assemble(positions: np.ndarray, far: float, n_steps: int, layout, parts) ->
     return OcclusionTable(positions, tuple(bits), far)
 
 
-__all__ = ["DistributedVisibility", "Shard", "connect", "default_blocks", "parse_scheduler", "shard_layout"]
+__all__ = ["DistributedVisibility", "Shard", "connect", "default_blocks", "local_cluster", "parse_scheduler",
+           "shard_layout"]

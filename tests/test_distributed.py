@@ -21,7 +21,7 @@ from camplace.cache import DiskCache                                 # noqa: E40
 from camplace.cellfile import load_cell                              # noqa: E402
 from camplace.cli import main                                        # noqa: E402
 from camplace.distributed import (DistributedVisibility, _geometry_builds, connect, default_blocks,  # noqa: E402
-                                  parse_scheduler, shard_layout)
+                                  local_cluster, parse_scheduler, shard_layout)
 from camplace.errors import Cancelled, CellError                     # noqa: E402
 from camplace.camera import look_at_all                              # noqa: E402
 from camplace.orientations import orientation_sets                   # noqa: E402
@@ -34,10 +34,7 @@ ARM2 = DATA / "arm2_cell.toml"
 
 @pytest.fixture(scope="module")
 def client():
-    import logging
-
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=logging.ERROR)
+    cluster = local_cluster(2)                      # 2 processes, one thread each
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -180,7 +177,7 @@ def test_cache_stores_a_distributed_table_like_a_local_one(client, cell, tmp_pat
 
 def test_cancel_from_progress_cancels_the_cluster_tasks(client, cell, local_prepared):
     def tasks():
-        return client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
+        return client.run_on_scheduler(lambda dask_scheduler: sorted(map(str, dask_scheduler.tasks)))
 
     before = tasks()
 
@@ -189,12 +186,33 @@ def test_cancel_from_progress_cancels_the_cluster_tasks(client, cell, local_prep
             raise Cancelled()
 
     m = _method(client, candidate_blocks=5, step_blocks=6)
-    with pytest.raises(Cancelled):
+    # The exception (and with it the trace's frame and futures) is kept alive, as a long-lived
+    # caller's error report may keep it: the tasks must go because they were cancelled, not
+    # because their futures were garbage.
+    with pytest.raises(Cancelled) as excinfo:
         m.trace(cell, local_prepared.support, local_prepared.candidates, None, progress=progress)
     deadline = time.monotonic() + 10
-    while tasks() > before and time.monotonic() < deadline:
+    while set(tasks()) - set(before) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert tasks() <= before                        # nothing of the cancelled trace is left running or held
+    assert set(tasks()) - set(before) == set()      # nothing of the cancelled trace is left queued, running or held
+    assert excinfo.value is not None
+
+
+def test_local_workers_keep_glibc_allocator_settings(client):
+    # Dask's nanny default MALLOC_TRIM_THRESHOLD_ made the workers' scoring 40 % slower (measured).
+    import os
+
+    assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}
+
+
+def test_scheduler_without_workers_is_one_clear_error():
+    cluster = local_cluster(0)
+    try:
+        with pytest.raises(CellError, match="no worker"):
+            with connect(cluster.scheduler_address, timeout=1):
+                pass
+    finally:
+        cluster.close()
 
 
 def test_paper_visibility_is_refused(client):
