@@ -45,18 +45,136 @@ class OcclusionTable:
         return np.unpackbits(b, axis=1, count=count).astype(bool)
 
 
+#: Edge (voxels) of the bricks that sight lines are grouped into for the sphere test: the
+#: test costs one row per brick, and smaller bricks rule out more lines (UR3: 3 voxels kept
+#: 25 % of the lines for Embree, 4 kept 35 %, 2 kept 16 % at four times the test's cost).
+BRICK_VOXELS = 3
+
+
+def voxel_bricks(grid, union: np.ndarray, brick: int = BRICK_VOXELS, slack: float = 0.0):
+    """Group the support's voxels into bricks of ``brick``³ voxels.
+
+    Returns (brick index of every union voxel (U,), brick centres (K, 3) m, radii (K,) m):
+    each radius bounds the distance from its centre to the brick's voxel centres, plus
+    ``slack`` (m; the farthest sample point from a voxel centre).
+    """
+    ijk = np.stack(np.unravel_index(union, grid.shape), axis=-1)
+    _, of = np.unique(ijk // brick, axis=0, return_inverse=True)
+    of = of.reshape(-1)
+    centers = grid.centers_of(union)
+    k = int(of.max()) + 1 if len(of) else 0
+    lo = np.full((k, 3), np.inf)
+    hi = np.full((k, 3), -np.inf)
+    np.minimum.at(lo, of, centers)
+    np.maximum.at(hi, of, centers)
+    mid = (lo + hi) / 2.0
+    radius = np.zeros(k)
+    np.maximum.at(radius, of, np.linalg.norm(centers - mid[of], axis=1))
+    return of, mid, radius + slack
+
+
+def reachable_bricks(positions: np.ndarray, brick_mid: np.ndarray, brick_radius: np.ndarray,
+                     spheres: np.ndarray) -> np.ndarray:
+    """Bool (P, K, T): which bricks' sight lines from each position may meet the hazard at each step.
+
+    ``spheres`` (T, G, 4) bound the hazard at each step (centre, radius; m; rows of radius < 0
+    are padding). A sight line from camera c to a point x of brick k (within ρ_k of its
+    centre b_k) meets sphere (m, r) only if the direction to x lies within α = asin(ρ/|b−c|)
+    of the direction to b_k, the direction to the meeting point within θ = asin(r/|m−c|) of
+    the direction to m — so the angle between the two axes is at most α + θ — and the sphere's
+    near side is no farther than the brick's far side. The angle test is one product:
+    e·a − cos α cos θ + sin α sin θ = cos(angle) − cos(α + θ) ≥ 0, with α, θ ≤ π/2. A camera
+    inside a brick's or sphere's ball passes. False means no line of the brick is blocked.
+    """
+    n_t, n_g = spheres.shape[:2]
+    k = len(brick_mid)
+    out = np.zeros((len(positions), k, n_t), bool)
+    if n_g == 0 or k == 0:
+        return out
+    # Columns ordered sphere-major (G, T), so the "any sphere" reduction runs over whole
+    # contiguous rows of T instead of many tiny inner axes.
+    centres = spheres[:, :, :3].transpose(1, 0, 2).reshape(-1, 3)
+    r = spheres[:, :, 3].T.reshape(-1)
+    pad = r < 0
+    y = np.empty((5, n_t * n_g), np.float32)
+    x = np.empty((k, 5), np.float32)
+    for i, c in enumerate(positions):
+        e = brick_mid - c
+        dist_b = np.linalg.norm(e, axis=1)
+        inside_b = dist_b <= brick_radius
+        sin_a = np.where(inside_b, 1.0, brick_radius / np.maximum(dist_b, 1e-300))
+        x[:, :3] = e / np.maximum(dist_b, 1e-300)[:, None]
+        x[:, 3] = -np.sqrt(np.maximum(1.0 - sin_a * sin_a, 0.0))
+        x[:, 4] = sin_a
+        x[inside_b, :4] = 0.0
+        w = centres - c
+        dist_s = np.linalg.norm(w, axis=1)
+        inside_s = dist_s <= r
+        sin_t = np.where(inside_s, 1.0, np.clip(r, 0.0, None) / np.maximum(dist_s, 1e-300))
+        y[:3] = (w / np.maximum(dist_s, 1e-300)[:, None]).T
+        y[3] = np.sqrt(np.maximum(1.0 - sin_t * sin_t, 0.0))
+        y[4] = sin_t
+        y[:4, inside_s] = 0.0
+        # Padding columns (r < 0) can never pass: their value is pushed far below zero.
+        y[:4, pad] = 0.0
+        y[4, pad] = -4.0
+        # float32 products of five unit-sized terms err by < 1e-6, absorbed here; the spheres
+        # carry a far larger margin (obstacles.SPHERE_MARGIN), so nothing Embree could hit
+        # is ruled out.
+        # einsum's own loop, not BLAS: a multithreaded BLAS on this thin product (inner size
+        # 5) in our worker threads measured 20x slower than one core doing it alone.
+        meets = np.einsum("kj,jn->kn", x, y, optimize=False) >= np.float32(-1e-5)
+        meets &= (dist_b + brick_radius).astype(np.float32)[:, None] >= (dist_s - r).astype(np.float32)[None, :]
+        out[i] = meets.reshape(k, n_g, n_t).any(axis=1)
+    return out
+
+
+def _lines_near_hazard(reach_row: np.ndarray, by_brick: np.ndarray, starts: np.ndarray):
+    """(position, pair) indices of the sight lines in bricks that may meet the hazard.
+
+    ``reach_row`` (P, ceil(K / 8)) packed :func:`reachable_bricks` of one step; the step's
+    pairs of brick k are ``by_brick[starts[k]:starts[k + 1]]``. Built from the reachable
+    bricks alone, so the work grows with the lines kept, not with all the step's pairs.
+    """
+    k = len(starts) - 1
+    near = np.unpackbits(reach_row, axis=1, count=k).view(bool)
+    cand, brick = np.nonzero(near)
+    counts = starts[brick + 1] - starts[brick]
+    cand = np.repeat(cand, counts)
+    # Position of each line inside its brick's run of pairs.
+    first = np.repeat(starts[brick] - (np.cumsum(counts) - counts), counts)
+    pair = by_brick[first + np.arange(len(first))]
+    return cand, pair
+
+
+def _padded_spheres(geometry, steps) -> np.ndarray:
+    """(T, G, 4) of :meth:`MeshObstacles.hazard_spheres` per step, padded with radius −1."""
+    per_step = [geometry.hazard_spheres(t) for t in steps]
+    g = max((len(s) for s in per_step), default=0)
+    out = np.zeros((len(per_step), g, 4))
+    out[:, :, 3] = -1.0
+    for i, s in enumerate(per_step):
+        out[i, :len(s)] = s
+    return out
+
+
 def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, threads: int = 0,
                     progress=None, geometry: MeshObstacles | None = None, block: int = 64,
                     steps=None) -> OcclusionTable:
     """Trace every sight line (position → support voxel centre) once per step.
 
+    Static geometry is traced once per position over all support voxels. At each step only
+    the sight lines that may meet the hazard are cast against it: each step's hazard is
+    bounded by a few spheres (:meth:`MeshObstacles.hazard_spheres`), the support voxels are
+    grouped into bricks, and a brick whose lines from a camera pass clear of every sphere
+    (:func:`reachable_bricks`) is clear at that step without a ray — on the UR3 cell three
+    lines in four. The answer is the same as casting every line. The hazard scene of each
+    step is built once, while the previous step's lines are cast, and shared by every
+    position. Work is split into blocks of ``block`` positions over ``threads`` threads
+    (Embree releases the GIL).
+
     ``steps`` (step indices, default all) restricts the table to those steps: ``bits[i]`` is
     then step ``steps[i]`` — a shard of the full table, as a distributed run traces it.
-
-    Static geometry is traced once per position over all support voxels; the hazard scene of
-    each step is built once and shared by every position. Work is split into blocks of
-    ``block`` positions spread over ``threads`` threads (Embree releases the GIL), which also
-    keeps the per-block arrays small enough to stay in cache.
     """
     threads = _thread_count(threads)
     geometry = geometry or MeshObstacles(cell)
@@ -65,8 +183,8 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     centers_u = grid.centers_of(support.union)
     far = cell.camera.far
     n_pos, n_u = len(positions), len(support.union)
-    # Progress in units of one hazard step; the static pass costs about two of them.
     steps = list(range(support.steps)) if steps is None else [int(t) for t in steps]
+    # Progress in units of one hazard step; the static pass costs about two of them.
     total = len(steps) + 2
     # Unit directions and lengths of every sight line, reused by every step.
     dirs = np.empty((n_pos, n_u, 3), np.float32)
@@ -74,9 +192,20 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     clear_u = np.zeros((n_pos, n_u), bool)
     origins32 = positions.astype(np.float32)
     blocks = [slice(b, min(b + block, n_pos)) for b in range(0, n_pos, block)]
+    slack = float(np.linalg.norm(geometry.samples, axis=1).max()) if len(geometry.samples) else 0.0
+    brick_of, brick_mid, brick_radius = voxel_bricks(grid, support.union, slack=slack)
+    # The per-line arrays keep their voxel columns in brick order, so the lines of one brick
+    # lie side by side and gathering them stays in cache (2-3x faster than union order).
+    order = np.argsort(brick_of, kind="stable")
+    column = np.empty_like(order)
+    column[order] = np.arange(n_u)
+    centers_cols = centers_u[order]
+    spheres = _padded_spheres(geometry, steps)
+    # Per position and step, which bricks' lines may meet the hazard; packed along the bricks.
+    reach_bits = np.zeros((n_pos, len(steps), (len(brick_mid) + 7) // 8), np.uint8)
 
     def static_block(sl):
-        d = centers_u[None, :, :] - positions[sl, None, :]
+        d = centers_cols[None, :, :] - positions[sl, None, :]
         length = np.linalg.norm(d, axis=2)
         dirs[sl] = d / np.maximum(length, 1e-12)[..., None]
         dist[sl] = length
@@ -89,8 +218,13 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
             hit = occluded(geometry.static, origins32[sl][cand], dirs[sl][cand, pair], dist[sl][cand, pair])
             ok[cand[~hit], pair[~hit]] = True
         clear_u[sl] = ok
+        reach_bits[sl] = np.packbits(reachable_bricks(positions[sl], brick_mid, brick_radius, spheres)
+                                     .transpose(0, 2, 1), axis=2)
 
-    with ThreadPoolExecutor(threads) as pool:
+    with ThreadPoolExecutor(threads) as pool, ThreadPoolExecutor(1) as builder:
+        # The first scenes build while the static pass runs; each later one while the previous
+        # step's lines are cast, so no core waits for a BVH.
+        upcoming = [builder.submit(geometry.hazard_scene, t) for t in steps[:2]]
         for k, _ in enumerate(pool.map(static_block, blocks)):
             report(progress, "sight lines", (2 * (k + 1)) // len(blocks), total)
         bits = []
@@ -98,17 +232,29 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
             report(progress, "sight lines", 2 + i, total)
             sl_t = support.step_slice(t)
             pu = support.pair_union[sl_t]
-            scene = geometry.hazard_scene(t)
+            cols = column[pu]
+            # The step's pairs grouped by brick: brick k's pairs are by_brick[starts[k]:starts[k + 1]].
+            by_brick = np.argsort(brick_of[pu], kind="stable")
+            starts = np.searchsorted(brick_of[pu][by_brick], np.arange(len(brick_mid) + 1))
+            scene = upcoming[i].result()
+            if i + 2 < len(steps):
+                upcoming.append(builder.submit(geometry.hazard_scene, steps[i + 2]))
+            upcoming[i] = None
 
-            def hazard_block(sl, pu=pu, scene=scene):
-                clear = clear_u[sl][:, pu]
-                cand, pair = np.nonzero(clear)
-                if len(cand) and scene is not None:
-                    u = pu[pair]
-                    hit = occluded(scene, origins32[sl][cand], dirs[sl][cand, u], dist[sl][cand, u])
-                    clear[cand[hit], pair[hit]] = False
+            def hazard_block(sl, pu=pu, cols=cols, by_brick=by_brick, starts=starts, scene=scene, i=i):
+                clear = clear_u[sl][:, cols]
+                if scene is not None:
+                    cand, pair = _lines_near_hazard(reach_bits[sl, i], by_brick, starts)
+                    flat = cand * n_u + cols[pair]
+                    # Flat indices: one gather per array instead of a 2-D fancy index.
+                    keep = clear_u[sl].reshape(-1)[flat]
+                    cand, pair, flat = cand[keep], pair[keep], flat[keep]
+                    if len(cand):
+                        hit = occluded(scene, origins32[sl][cand], dirs[sl].reshape(-1, 3)[flat],
+                                       dist[sl].reshape(-1)[flat])
+                        clear[cand[hit], pair[hit]] = False
                 if len(geometry.samples) > 1:
-                    reach = dist[sl][:, pu] <= far
+                    reach = dist[sl][:, cols] <= far
                     for offset in geometry.samples[1:]:
                         cand, pair = np.nonzero(reach & ~clear)
                         if len(cand) == 0:
@@ -168,7 +314,7 @@ def _frustum_rows(cell: Workcell, poses, valid, points: np.ndarray, half_size: f
 
 
 def score_orientations(cell: Workcell, support: Support, table: OcclusionTable, pose_sets, weights,
-                       half_size: float = 0.0) -> np.ndarray:
+                       half_size: float = 0.0, threads: int = 1) -> np.ndarray:
     """Σ_t c(t) (eq. 6) of every table position under each of K orientations: (K, C).
 
     ``pose_sets[k][c]`` is position c's pose in set k (None: not scored). The sight-line
@@ -178,11 +324,19 @@ def score_orientations(cell: Workcell, support: Support, table: OcclusionTable, 
     centers_u = cell.grid.centers_of(support.union)
     frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u, half_size) for poses in pose_sets]
     scores = np.zeros((len(pose_sets), len(table.positions)))
-    # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
-    for t, live_bytes, pick, columns, w_live in _live_steps(support, weights):
+
+    def step_scores(step):
+        t, live_bytes, pick, columns, w_live = step
+        # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
         bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)[:, pick]
-        for k, f in enumerate(frus):
-            scores[k] += (bits & f[:, columns]).astype(np.float32) @ w_live
+        return [(bits & f[:, columns]).astype(np.float32) @ w_live for f in frus]
+
+    # Steps are scored in parallel, but their float32 rows are added in step order, so the
+    # sums (and the greedy's tie-breaks) are the same on any number of threads.
+    with ThreadPoolExecutor(_thread_count(threads)) as pool:
+        for rows in pool.map(step_scores, _live_steps(support, weights)):
+            for k, row in enumerate(rows):
+                scores[k] += row
     return scores
 
 

@@ -72,6 +72,11 @@ class SightLineVisibility:
         pixel rays, counts a voxel that reaches into the view; ``embree`` tests its centre."""
         return cell.grid.voxel_size / 2.0 if self.voxel_obstacles else 0.0
 
+    @property
+    def obstacles_before_occupancy(self) -> bool:
+        """``embree``'s obstacles are the meshes themselves; ``voxel``'s come from the occupancy."""
+        return not self.voxel_obstacles
+
     def obstacles(self, cell: Workcell, occupancy: Occupancy) -> MeshObstacles:
         if self.voxel_obstacles:
             return VoxelObstacles(cell, occupancy, keep=True)
@@ -88,7 +93,7 @@ class SightLineVisibility:
             # the per-step path, whose sums paper-greedy's plans (and their tie-breaks) rest on.
             return score_orientations_shared(cell, support, table, pose_sets, weights, self.half_size(cell),
                                              cell.planner.threads, progress=progress)
-        return score_orientations(cell, support, table, pose_sets, weights, self.half_size(cell))
+        return score_orientations(cell, support, table, pose_sets, weights, self.half_size(cell), cell.planner.threads)
 
     def seen(self, cell, occupancy, support, table, state, poses, rows=None, progress=None) -> np.ndarray:
         if rows is None:
