@@ -3,8 +3,10 @@
     python benchmarks/run.py [--cell CELL] [--skip SECTION ...] [--out benchmarks/results]
 
 Sections (each timed in this one run, on this machine):
-- ``plan``: cell file → plan.json for 3 cameras with no cache, broken down by stage.
-- ``replan``: the same after changing only importance parameters, with a warm cache.
+- ``plan``: cell file → plan.json for 3 cameras with no cache, broken down by stage: one
+  ``camplace plan`` process, start-up included (target 15 s).
+- ``replan``: the same after changing only importance parameters, and then the camera count,
+  with a warm cache (target 1 s each).
 - ``paper_vs_fast``: the planner's cameras evaluated with ``paper``, ``embree`` and ``voxel``
   visibility: time per (camera, step) and the coverage differences.
 - ``threads``: sight-line tracing with 1 thread and with every core.
@@ -35,7 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from camplace.camera import look_at  # noqa: E402
 from camplace.cellfile import load_cell  # noqa: E402
-from camplace.cli import main as cli_main  # noqa: E402
 from camplace.planner import evaluate, importance_for, plan, prepare  # noqa: E402
 from camplace.sight_lines import occlusion_table  # noqa: E402
 
@@ -46,33 +47,58 @@ def timed(fn, *args, **kw):
     return out, time.perf_counter() - t0
 
 
+#: Issue 13's targets: a cold UR3 plan in 15 s, a CLI re-plan in 1 s (issue 7's were 60 s and 5 s).
+PLAN_TARGET_S = 15.0
+REPLAN_TARGET_S = 1.0
+
+
+def cli_run(args: list) -> tuple:
+    """(wall s, CPU s) of one ``camplace`` command in a fresh process, as a user runs it: Python
+    start-up and imports included. CPU is user + system of the child."""
+    import resource
+    import subprocess
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "camplace", *map(str, args)], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise RuntimeError(f"camplace {' '.join(map(str, args))} failed ({done.returncode}): {done.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
 def bench_plan(cell_path: Path, work: Path) -> dict:
     out_dir = work / "plan"
-    _, wall = timed(cli_main, ["plan", str(cell_path), "--out", str(out_dir), "--no-cache", "--quiet"])
+    wall, cpu = cli_run(["plan", cell_path, "--out", out_dir, "--no-cache", "--quiet"])
     doc = json.loads((out_dir / "plan.json").read_text())
-    return {"wall_s": wall, "stages_s": doc["timings_s"], "coverage": [c["coverage"] for c in doc["cameras"]],
-            "target_s": 60.0, "met": wall <= 60.0}
+    return {"wall_s": wall, "cpu_s": cpu, "stages_s": doc["timings_s"], "coverage": [c["coverage"] for c in doc["cameras"]],
+            "cameras": [c["candidate"] for c in doc["cameras"]] if all("candidate" in c for c in doc["cameras"]) else None,
+            "target_s": PLAN_TARGET_S, "met": wall <= PLAN_TARGET_S}
 
 
 def bench_replan(cell_path: Path, work: Path) -> dict:
     cache = work / "cache"
-    args = ["plan", str(cell_path), "--cache-dir", str(cache), "--quiet"]
-    _, cold = timed(cli_main, args + ["--out", str(work / "cold")])
+    args = ["plan", cell_path, "--cache-dir", cache, "--quiet"]
+    cold, cold_cpu = cli_run(args + ["--out", work / "cold"])
     text = cell_path.read_text()
     changed = cell_path.parent / f".bench_replan_{os.getpid()}.toml"
     # Only importance parameters change: thresholds, weights and the access plane's reach.
     new = text.replace("l_d = 0.2", "l_d = 0.15").replace("w_v = 1.0", "w_v = 2.0").replace("l_max = 0.7", "l_max = 0.9")
     changed.write_text(new)
     try:
-        _, warm = timed(cli_main, ["plan", str(changed), "--cache-dir", str(cache), "--quiet", "--out", str(work / "warm")])
-        _, fewer = timed(cli_main, ["plan", str(changed), "--cache-dir", str(cache), "--quiet", "--max-cameras", "2",
-                                    "--out", str(work / "warm2")])
+        warm, warm_cpu = cli_run(["plan", changed, "--cache-dir", cache, "--quiet", "--out", work / "warm"])
+        fewer, fewer_cpu = cli_run(["plan", changed, "--cache-dir", cache, "--quiet", "--max-cameras", "2",
+                                    "--out", work / "warm2"])
     finally:
         changed.unlink()
     doc = json.loads((work / "warm" / "plan.json").read_text())
-    return {"cold_s": cold, "replan_importance_s": warm, "replan_camera_count_s": fewer,
-            "cache": doc["timings_s"].get("cache"), "stages_s": doc["timings_s"], "target_s": 5.0,
-            "met": max(warm, fewer) <= 5.0}
+    doc2 = json.loads((work / "warm2" / "plan.json").read_text())
+    return {"cold_s": cold, "cold_cpu_s": cold_cpu, "replan_importance_s": warm, "replan_importance_cpu_s": warm_cpu,
+            "replan_camera_count_s": fewer, "replan_camera_count_cpu_s": fewer_cpu,
+            "cache": doc["timings_s"].get("cache"), "stages_s": doc["timings_s"], "stages_camera_count_s": doc2["timings_s"],
+            "target_s": REPLAN_TARGET_S, "met": max(warm, fewer) <= REPLAN_TARGET_S}
 
 
 def bench_paper_vs_fast(cell, prepared, result) -> dict:
@@ -278,10 +304,11 @@ def main(argv=None) -> int:
                "date": time.strftime("%Y-%m-%d")}
     try:
         if "plan" not in args.skip:
-            results["plan"] = bench_plan(args.cell, work)
+            # The load average says how far other work on the machine may have slowed the times.
+            results["plan"] = dict(bench_plan(args.cell, work), load_average=os.getloadavg())
             print("plan:", json.dumps(results["plan"], indent=1), flush=True)
         if "replan" not in args.skip:
-            results["replan"] = bench_replan(args.cell, work)
+            results["replan"] = dict(bench_replan(args.cell, work), load_average=os.getloadavg())
             print("replan:", json.dumps(results["replan"], indent=1), flush=True)
         if "memory" not in args.skip:
             results["memory"] = bench_memory(work)

@@ -21,6 +21,7 @@ reported once through ``warn`` and the run goes on without storing.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import re
@@ -43,7 +44,9 @@ from .support import Support
 FORMAT = "camplace.cache/4"
 #: File names of cache entries (``<32 hex digits of the key>.npz``); nothing else in the
 #: folder is ever read, evicted or removed.
-ENTRY_NAME = re.compile(r"^[0-9a-f]{32}\.npz$")
+ENTRY_NAME = re.compile(r"^[0-9a-f]{32}(\.meshes)?\.npz$")
+#: Format of a ``<key>.meshes.npz`` entry: a cell's meshes as read from its files.
+MESHES_FORMAT = "camplace.meshes/1"
 #: Temporary files of a put in progress (removed in ``finally``; stale ones after an hour).
 TEMP_PREFIX, TEMP_SUFFIX = "tmp", ".tmp"
 TEMP_NAME = re.compile(r"^tmp.*\.tmp$")
@@ -263,18 +266,22 @@ class DiskCache:
             arrays.update({f"bits_{t}": b for t, b in enumerate(table.bits)})
         arrays = {k: np.asarray(v) for k, v in arrays.items()}
         meta = {"format": np.array(FORMAT), "key": np.array(key), "sha256": np.array(_checksum(arrays))}
+        return self._store(self.path(key), dict(arrays, **meta))
+
+    def _store(self, path: Path, arrays: dict) -> Path | None:
+        """Write ``arrays`` to ``path`` atomically (temporary file, fsync, rename) and evict."""
         tmp = None
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, suffix=TEMP_SUFFIX, dir=self.folder)
             with os.fdopen(fd, "wb") as fh:
-                save_npz(fh, dict(arrays, **meta), compressed=False)
+                save_npz(fh, arrays, compressed=False)
                 fh.flush()
                 os.fsync(fh.fileno())
-            os.replace(tmp, self.path(key))
+            os.replace(tmp, path)
             tmp = None
-            self.evict(keep=self.path(key))
-            if not self.path(key).is_file():
+            self.evict(keep=path)
+            if not path.is_file():
                 self._warn_once(f"cache {self.folder}: an entry is larger than the cap of {self.max_bytes / 1e9:g} GB "
                                 f"and was not kept (raise {MAX_GB_ENV})")
                 return None
@@ -289,7 +296,56 @@ class DiskCache:
                     os.unlink(tmp)
                 except OSError:
                     pass
-        return self.path(key)
+        return path
+
+    def get_meshes(self, key: str) -> dict | None:
+        """A cell's meshes stored by :meth:`put_meshes` under ``key``, or None when there is no
+        entry, it is damaged, or a file it was read from changed since (size or mtime)."""
+        if not self.readable:
+            return None
+        path = self.folder / f"{key}.meshes.npz"
+        try:
+            if not path.is_file():
+                return None
+            with np.load(path, allow_pickle=False, mmap_mode=None) as z:
+                arrays = {name: z[name] for name in z.files}
+            if str(arrays.pop("format")) != MESHES_FORMAT or str(arrays.pop("key")) != key:
+                raise ValueError("format or key")
+            if str(arrays.pop("sha256")) != _checksum(arrays):
+                raise ValueError("checksum")
+            files = json.loads(str(arrays.pop("files")))
+        except Exception:         # any damage is a miss; the meshes are read from their files again
+            self.rejected += 1
+            return None
+        for name, size, mtime_ns in files:
+            try:
+                st = os.stat(name)
+            except OSError:
+                return None
+            if st.st_size != size or st.st_mtime_ns != mtime_ns:
+                return None
+        try:
+            os.utime(path)
+        except OSError:
+            pass
+        return arrays
+
+    def put_meshes(self, key: str, arrays: dict, files) -> Path | None:
+        """Store a cell's meshes (``arrays``: name → array) and the files they were read from,
+        with each file's size and mtime, so a later :meth:`get_meshes` notices an edit."""
+        if not self.writable:
+            return None
+        listed = []
+        for name in sorted({str(Path(f).resolve()) for f in files}):
+            try:
+                st = os.stat(name)
+            except OSError:
+                return None        # a file vanished while reading: do not cache what may be stale
+            listed.append([name, st.st_size, st.st_mtime_ns])
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        arrays["files"] = np.array(json.dumps(listed, allow_nan=False))
+        meta = {"format": np.array(MESHES_FORMAT), "key": np.array(key), "sha256": np.array(_checksum(arrays))}
+        return self._store(self.folder / f"{key}.meshes.npz", dict(arrays, **meta))
 
     def entries(self) -> list:
         """(path, size, mtime_ns) of every entry, least recently used first."""

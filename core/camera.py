@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from trimesh.transformations import quaternion_from_matrix, quaternion_matrix
 
 from .errors import CellError
 
@@ -195,18 +194,34 @@ def pose_from_vectors(position, forward, up=None) -> CameraPose:
 
 
 def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix (trimesh's conversion)."""
-    m = np.eye(4)
-    m[:3, :3] = np.asarray(rot, float)
-    q = quaternion_from_matrix(m)
+    """Unit quaternion (w, x, y, z), w >= 0, of a 3×3 rotation matrix.
+
+    Bar-Itzhack's method, as trimesh's ``quaternion_from_matrix`` does it (the values agree to
+    the last bits, tests/test_quaternions.py): the eigenvector of the largest eigenvalue of a
+    symmetric 4×4 matrix, robust for a rotation that is not quite orthogonal. Written here
+    because importing trimesh takes about a second that writing a plan should not cost.
+    """
+    m = np.asarray(rot, float)[:3, :3]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    k = np.array([[m00 - m11 - m22, 0.0, 0.0, 0.0],
+                  [m01 + m10, m11 - m00 - m22, 0.0, 0.0],
+                  [m02 + m20, m12 + m21, m22 - m00 - m11, 0.0],
+                  [m21 - m12, m02 - m20, m10 - m01, m00 + m11 + m22]]) / 3.0
+    # eigh reads the lower triangle only, which is all of the symmetric matrix that is filled.
+    values, vectors = np.linalg.eigh(k)
+    q = vectors[[3, 0, 1, 2], np.argmax(values)]
     q = q / np.linalg.norm(q)
     return -q if q[0] < 0 else q
 
 
 def quaternion_to_matrix(q) -> np.ndarray:
-    """3×3 rotation matrix of a quaternion (w, x, y, z); it is normalised first (trimesh's conversion)."""
+    """3×3 rotation matrix of a quaternion (w, x, y, z); it is normalised first."""
     q = np.asarray(q, float)
-    return quaternion_matrix(q / np.linalg.norm(q))[:3, :3]
+    q = q / np.linalg.norm(q)
+    w, x, y, z = q * math.sqrt(2.0)
+    return np.array([[1.0 - y * y - z * z, x * y - z * w, x * z + y * w],
+                     [x * y + z * w, 1.0 - x * x - z * z, y * z - x * w],
+                     [x * z - y * w, y * z + x * w, 1.0 - x * x - y * y]])
 
 
 def frustum_test(model: CameraModel, positions, forwards, ups, points: np.ndarray, half_size: float = 0.0) -> np.ndarray:

@@ -10,6 +10,7 @@ the sizes of what will be allocated (grid, cycle, candidates) are checked arithm
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from .errors import CellError
 from .grid import Grid
 from .importance import builtin_registry, check_params, support_radius
 from .progress import report
-from .robot import RobotSpec, ToolSpec, cycle_times, read_mesh, robot_hazards
+from .robot import RobotSpec, ToolSpec, check_part_sizes, cycle_times, place_parts, read_mesh, resolve_uri, robot_parts
 from .transforms import apply, pose_matrix
 from .workcell import (VISIBILITY_METHODS, AccessPlane, ClassificationTerm, ImportanceParams, MountVolume, PlannerSettings,
                        TriMesh, Workcell, WorkerZone, validate_planner, validate_workcell)
@@ -460,34 +461,88 @@ def parse_cell(path, overrides: dict | None = None, registry: dict | None = None
     return parse_cell_data(read_toml(path), path, overrides, registry)
 
 
-def build_workcell(spec: CellSpec, progress=None) -> Workcell:
-    """Read the meshes, load the URDF, sample the cycle (FK) and validate the :class:`Workcell`.
+def _meshes_key(spec: CellSpec, times: np.ndarray) -> str:
+    """What a cell's meshes depend on besides the contents of their files (checked apart)."""
+    from . import __version__
+    from .cache import MESHES_FORMAT
+    from .robot import resolve_uri
 
-    The candidate count is checked against the memory limit first (arithmetic only), and the
-    sampled hazard before forward kinematics allocates it.
-    """
-    budget.check_candidates(spec.mount_volumes, spec.planner.memory_limit_gb)
+    h = hashlib.sha256(f"{MESHES_FORMAT}|{__version__}|{spec.base_dir}|".encode())
+    h.update(repr((spec.robot, spec.static, str(resolve_uri(spec.robot.urdf, spec.base_dir)))).encode())
+    h.update(np.asarray(times, float).tobytes())
+    return h.hexdigest()[:32]
+
+
+def _read_meshes(spec: CellSpec, times: np.ndarray, progress=None):
+    """(static TriMeshes, robot parts, files read) from the cell's files."""
     base = spec.base_dir
     total = len(spec.static) + 1
-    static = []
+    static, files = [], []
     for i, s in enumerate(spec.static):
         report(progress, "reading cell", i, total)
         static.append(_static_mesh(s, base))
+        if s.shape == "mesh":
+            files.append(resolve_uri(s.file, base))
     report(progress, "reading cell", len(spec.static), total)
+    parts = robot_parts(spec.robot, times, base, spec.planner.memory_limit_gb, files)
+    return static, parts, files
+
+
+def _mesh_arrays(static, parts) -> dict:
+    out = {"static_count": np.array(len(static)), "part_count": np.array(len(parts))}
+    for j, m in enumerate(static):
+        out.update({f"static{j}_name": np.array(m.name), f"static{j}_vertices": m.vertices, f"static{j}_faces": m.faces})
+    for i, (name, transforms, verts, faces) in enumerate(parts):
+        out.update({f"part{i}_name": np.array(name), f"part{i}_transforms": transforms, f"part{i}_vertices": verts,
+                    f"part{i}_faces": faces})
+    return out
+
+
+def _meshes_from_arrays(z: dict):
+    static = [TriMesh(str(z[f"static{j}_name"]), z[f"static{j}_vertices"], z[f"static{j}_faces"])
+              for j in range(int(z["static_count"]))]
+    parts = [(str(z[f"part{i}_name"]), z[f"part{i}_transforms"], z[f"part{i}_vertices"], z[f"part{i}_faces"])
+             for i in range(int(z["part_count"]))]
+    return static, parts
+
+
+def build_workcell(spec: CellSpec, progress=None, cache=None) -> Workcell:
+    """Read the meshes, load the URDF, sample the cycle (FK) and validate the :class:`Workcell`.
+
+    The candidate count is checked against the memory limit first (arithmetic only), and the
+    sampled hazard before forward kinematics allocates it. With ``cache`` (a
+    :class:`~camplace.cache.DiskCache`) the meshes and the robot's per-step transforms are
+    kept there and reused while the cell's robot, static objects and every file they come
+    from stay the same: reading the UR3's URDF and meshes and its forward kinematics took
+    1.2 s of a 4 s re-plan.
+    """
+    budget.check_candidates(spec.mount_volumes, spec.planner.memory_limit_gb)
     times = cycle_times(spec.robot)
-    hazards = robot_hazards(spec.robot, times, base, spec.planner.memory_limit_gb)
-    report(progress, "reading cell", total, total)
-    cell = Workcell(name=spec.name, grid=spec.grid, times=times, period=spec.robot.period, hazards=hazards,
+    stored = None
+    if cache is not None and hasattr(cache, "get_meshes"):
+        key = _meshes_key(spec, times)
+        stored = cache.get_meshes(key)
+    if stored is not None:
+        static, parts = _meshes_from_arrays(stored)
+        # The memory limit may be lower than when the entry was made.
+        check_part_sizes([verts for _, _, verts, _ in parts], len(times), spec.planner.memory_limit_gb)
+    else:
+        static, parts, files = _read_meshes(spec, times, progress)
+        if cache is not None and hasattr(cache, "put_meshes"):
+            cache.put_meshes(key, _mesh_arrays(static, parts), files)
+    report(progress, "reading cell", 1, 1)
+    cell = Workcell(name=spec.name, grid=spec.grid, times=times, period=spec.robot.period, hazards=place_parts(parts),
                     static=tuple(static), mount_volumes=spec.mount_volumes, access_planes=spec.access_planes,
                     worker_zones=spec.worker_zones, camera=spec.camera, importance=spec.importance, planner=spec.planner,
                     source=spec.source)
     return validate_workcell(cell)
 
 
-def load_cell(path, overrides: dict | None = None, progress=None) -> Workcell:
+def load_cell(path, overrides: dict | None = None, progress=None, cache=None) -> Workcell:
     """Read and validate a cell file, load the robot and sample its cycle:
-    ``build_workcell(parse_cell(path, overrides), progress)``.
+    ``build_workcell(parse_cell(path, overrides), progress, cache)``.
 
-    ``overrides`` replaces planner settings (keys of :class:`PlannerSettings`), e.g. from the CLI.
+    ``overrides`` replaces planner settings (keys of :class:`PlannerSettings`), e.g. from the CLI;
+    ``cache`` (a :class:`~camplace.cache.DiskCache`) keeps the meshes read (see :func:`build_workcell`).
     """
-    return build_workcell(parse_cell(path, overrides), progress)
+    return build_workcell(parse_cell(path, overrides), progress, cache)

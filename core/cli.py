@@ -111,7 +111,8 @@ def _parser() -> argparse.ArgumentParser:
 def _cell(args, **extra):
     overrides = {"visibility": args.visibility, "threads": args.threads}
     overrides.update(extra)
-    cell = load_cell(args.cell, overrides)
+    # The cache also keeps the meshes read, so a re-plan does not load the robot again.
+    cell = load_cell(args.cell, overrides, cache=_cache(args))
     for notice in notices():
         print(f"camplace: warning: {notice}", file=sys.stderr)
     return cell
@@ -124,11 +125,12 @@ def _warn(message: str) -> None:
 def _cache(args):
     """The disk cache, probed first: one that cannot be written is warned about once (and still
     read where it is a readable folder); the run goes on."""
-    if args.no_cache:
+    if getattr(args, "no_cache", True):
         return None
-    cache = DiskCache(args.cache_dir or default_cache_dir(), warn=_warn)
-    cache.check()
-    return cache
+    if getattr(args, "disk_cache", None) is None:      # one probe (and one warning) per run
+        args.disk_cache = DiskCache(args.cache_dir or default_cache_dir(), warn=_warn)
+        args.disk_cache.check()
+    return args.disk_cache
 
 
 def _print_cameras(result, out=None):

@@ -358,10 +358,15 @@ def link_transforms(robot, names: list, configs: np.ndarray, links) -> dict:
     return out
 
 
-def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_limit_gb: float | None = None) -> tuple:
-    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``.
+def robot_parts(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_limit_gb: float | None = None,
+                files: list | None = None) -> list:
+    """The robot's moving parts before they are placed: [(name, transforms (T, 4, 4) world ←
+    part frame, vertices (V, 3) m in the part frame, faces (F, 3))], one per link with geometry
+    and one per tool, sampled at ``times``. :func:`place_parts` turns them into hazard bodies.
 
-    With ``memory_limit_gb``, the sampled vertices are budgeted (:func:`core.budget.check_hazards`)
+    ``files``, when given, receives every file the parts were read from (the URDF and its
+    meshes, the tools' meshes), so a cache can tell when they change. With
+    ``memory_limit_gb`` the sampled vertices are budgeted (:func:`core.budget.check_hazards`)
     after the meshes are read and before forward kinematics allocates anything per step.
     """
     urdf_path = resolve_uri(spec.urdf, cell_dir)
@@ -377,18 +382,39 @@ def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_lim
             raise CellError(f"robot.tools {tool.name!r}: link {tool.link!r} is not in the URDF; links: {sorted(robot.link_map)}")
         tools.append((tool, tool_mesh(tool, base_dir)))
     if memory_limit_gb is not None:
-        from .budget import check_hazards
-
-        vertices = sum(len(v) for v, _ in meshes.values()) + sum(len(v) for _, (v, _) in tools)
-        check_hazards(vertices, len(meshes) + len(tools), len(times), memory_limit_gb)
+        check_part_sizes([v for v, _ in meshes.values()] + [v for _, (v, _) in tools], len(times), memory_limit_gb)
     configs = interpolate(spec, times)
     needed = sorted(set(meshes) | {tool.link for tool, _ in tools})
     fk = link_transforms(robot, names, configs, needed)
     base = pose_matrix(spec.base_position, spec.base_rpy)
-    bodies = []
-    for link in sorted(meshes):
-        verts, faces = meshes[link]
-        bodies.append(HazardBody(link, apply(base @ fk[link], verts), faces))
-    for tool, (verts, faces) in tools:
-        bodies.append(HazardBody(tool.name, apply(base @ fk[tool.link], verts), faces))
-    return tuple(bodies)
+    parts = [(link, base @ fk[link], *meshes[link]) for link in sorted(meshes)]
+    parts += [(tool.name, base @ fk[tool.link], verts, faces) for tool, (verts, faces) in tools]
+    if files is not None:
+        files.append(urdf_path)
+        for link in robot.link_map.values():
+            for element in link.collisions if spec.geometry == "collision" else link.visuals:
+                if element.geometry.mesh is not None:
+                    files.append(resolve_uri(element.geometry.mesh.filename, urdf_path.parent))
+        files += [resolve_uri(tool.file, base_dir) for tool in spec.tools if tool.shape == "mesh"]
+    return parts
+
+
+def check_part_sizes(vertices: list, steps: int, memory_limit_gb: float) -> None:
+    """:func:`core.budget.check_hazards` for parts with these vertex arrays over ``steps`` steps."""
+    from .budget import check_hazards
+
+    check_hazards(sum(len(v) for v in vertices), len(vertices), steps, memory_limit_gb)
+
+
+def place_parts(parts: list) -> tuple:
+    """Hazard bodies (world vertices at every step) of :func:`robot_parts`' parts."""
+    return tuple(HazardBody(name, apply(transforms, verts), faces) for name, transforms, verts, faces in parts)
+
+
+def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_limit_gb: float | None = None) -> tuple:
+    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``.
+
+    With ``memory_limit_gb``, the sampled vertices are budgeted (:func:`core.budget.check_hazards`)
+    after the meshes are read and before forward kinematics allocates anything per step.
+    """
+    return place_parts(robot_parts(spec, times, cell_dir, memory_limit_gb))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from trimesh.transformations import euler_matrix
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -11,6 +10,9 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
     That is trimesh's static-axes ``sxyz`` Euler convention.
     """
+    # Imported on use: importing trimesh costs about a second that a cached re-plan never needs.
+    from trimesh.transformations import euler_matrix
+
     return euler_matrix(roll, pitch, yaw, "sxyz")[:3, :3]
 
 

@@ -474,15 +474,20 @@ def _damage(kind, entry, other):
         entry.write_bytes(b"PK\x03\x04" + os.urandom(4096))
 
 
+def table_entries(folder):
+    """The sight-line entries of a cache folder (not the ``.meshes.npz`` entries of loaded meshes)."""
+    return [p for p in folder.glob("*.npz") if not p.name.endswith(".meshes.npz")]
+
+
 @pytest.fixture(scope="module")
 def cold(tmp_path_factory):
     """A cold run's plan, its cache entry and the entry of another geometry."""
     base = tmp_path_factory.mktemp("cold")
     assert main(["plan", str(CELL), "--out", str(base / "cold"), "--cache-dir", str(base / "cache"), "--quiet"]) == 0
-    (entry,) = (base / "cache").glob("*.npz")
+    (entry,) = table_entries(base / "cache")
     other_cell = arm2_variant(base, "spacing = 0.2\n\n[[mount_volumes]]", "spacing = 0.4\n\n[[mount_volumes]]")
     assert main(["plan", str(other_cell), "--out", str(base / "other"), "--cache-dir", str(base / "cache2"), "--quiet"]) == 0
-    (other,) = (base / "cache2").glob("*.npz")
+    (other,) = table_entries(base / "cache2")
     assert other.name != entry.name
     return plan_doc(base / "cold"), entry, other
 
@@ -518,13 +523,16 @@ def test_cache_cap_evicts_least_recently_used_and_cache_commands(cold, tmp_path,
     monkeypatch.setenv("CAMPLACE_CACHE_MAX_GB", str(1.5 * size / 1e9))     # room for one entry
     code, _, err = run(["plan", CELL, "--out", tmp_path / "o", "--cache-dir", cache, "--quiet"], capsys)
     assert code == 0, err
-    assert sorted(p.name for p in cache.iterdir()) == sorted([entry.name, "notes.npz"])   # the older one evicted
+    (meshes,) = cache.glob("*.meshes.npz")          # the cell's meshes, a small entry of its own
+    # The older sight-line entry was evicted.
+    assert sorted(p.name for p in cache.iterdir()) == sorted([entry.name, meshes.name, "notes.npz"])
+    size += meshes.stat().st_size
     code, out, _ = run(["cache", "info", "--cache-dir", cache], capsys)
     assert code == 0
-    assert f"folder   {cache}" in out and "entries  1" in out and f"size     {size / 1e6:.1f} MB" in out
-    assert f"cap      {1.5 * size / 1e9:g} GB" in out
+    assert f"folder   {cache}" in out and "entries  2" in out and f"size     {size / 1e6:.1f} MB" in out
+    assert f"cap      {1.5 * entry.stat().st_size / 1e9:g} GB" in out
     code, out, _ = run(["cache", "clear", "--cache-dir", cache], capsys)
-    assert code == 0 and out.strip() == f"removed 1 entries ({size / 1e6:.1f} MB) from {cache}"
+    assert code == 0 and out.strip() == f"removed 2 entries ({size / 1e6:.1f} MB) from {cache}"
     assert [p.name for p in cache.iterdir()] == ["notes.npz"]
     monkeypatch.setenv("CAMPLACE_CACHE_MAX_GB", "lots")
     code, _, err = run(["plan", CELL, "--out", tmp_path / "o3", "--cache-dir", cache, "--quiet"], capsys)
