@@ -292,7 +292,8 @@ class DistributedVisibility:
     ``client`` is a connected ``distributed.Client``. ``candidate_blocks``/``step_blocks`` set
     the shard layout (default :func:`default_blocks` for the cluster's threads); ``scoring`` is
     ``"workers"`` (partial scores from the workers) or ``"client"`` (score the gathered table
-    locally). ``name`` is the base method's, so plan.json and the cache key are those of a
+    locally). ``threads_per_task`` (default 1): threads of each trace task — with workers of
+    one thread per core, one is right. ``name`` is the base method's, so plan.json and the cache key are those of a
     one-machine run: a table traced here serves a later local run and the other way round.
     """
 
@@ -375,7 +376,10 @@ class DistributedVisibility:
     # -- trace ---------------------------------------------------------------------------------
 
     def trace(self, cell, support, positions, state, threads=0, progress=None) -> OcclusionTable:
-        """The sight-line table of ``positions``, traced shard by shard on the workers and gathered."""
+        """The sight-line table of ``positions``, traced shard by shard on the workers and gathered.
+
+        ``threads`` (the cell's ``planner.threads``, meant for one machine) is not used: each task
+        runs ``threads_per_task`` threads, and the cluster's worker threads are the parallelism."""
         import time
 
         from .cache import geometry_key
@@ -412,7 +416,8 @@ class DistributedVisibility:
             self.client.cancel(futures + [cell_f, support_f] + ([occ_f] if occ_f is not None else []))
             raise
         if occ_f is not None:
-            self.client.cancel([occ_f])
+            # Released, not cancelled: a cancel would also cancel the shards computed from it.
+            occ_f.release()
         table = _assemble(positions, cell.camera.far, n_steps, layout, parts)
         self.timings["gather"] = time.perf_counter() - t0
         self._held = {"table": table, "cell": cell, "support": support, "layout": layout, "traced": futures,
@@ -513,7 +518,7 @@ class DistributedVisibility:
                 for t in sorted(terms):
                     scores += terms[t]
         finally:
-            self.client.cancel([weights_f])
+            weights_f.release()              # not cancel(): that would also cancel the tasks using it
         self.timings["score"] = self.timings.get("score", 0.0) + time.perf_counter() - t0
         return scores
 

@@ -161,6 +161,16 @@ def test_distributed_plan_is_the_one_machine_plan(client, cell, optimizer):
     assert bound(local.plan) == bound(run.plan)
 
 
+def test_voxel_visibility_distributed_is_the_one_machine_plan(client):
+    # voxel: the workers build VoxelObstacles from the occupancy the client sends them.
+    cell = load_cell(ARM2, {"visibility": "voxel"})
+    local = pipeline.plan_cell(cell)
+    run = pipeline.plan_cell(cell, method=DistributedVisibility(client, visibility_method("voxel"), step_blocks=3))
+    _same_plan(local.plan, run.plan)
+    for a, b in zip(local.prepared.table.bits, run.prepared.table.bits):
+        assert np.array_equal(a, b)
+
+
 def test_cache_stores_a_distributed_table_like_a_local_one(client, cell, tmp_path):
     cache = DiskCache(tmp_path / "cache")
     run = pipeline.plan_cell(cell, cache=cache, method=_method(client))
