@@ -44,9 +44,11 @@ from .support import Support
 FORMAT = "camplace.cache/4"
 #: File names of cache entries (``<32 hex digits of the key>.npz``); nothing else in the
 #: folder is ever read, evicted or removed.
-ENTRY_NAME = re.compile(r"^[0-9a-f]{32}(\.meshes)?\.npz$")
+ENTRY_NAME = re.compile(r"^[0-9a-f]{32}(\.meshes|\.importance)?\.npz$")
 #: Format of a ``<key>.meshes.npz`` entry: a cell's meshes as read from its files.
 MESHES_FORMAT = "camplace.meshes/1"
+#: Format of a ``<key>.importance.npz`` entry: an importance map (eq. 5) and its access weight.
+IMPORTANCE_FORMAT = "camplace.importance/1"
 #: Temporary files of a put in progress (removed in ``finally``; stale ones after an hour).
 TEMP_PREFIX, TEMP_SUFFIX = "tmp", ".tmp"
 TEMP_NAME = re.compile(r"^tmp.*\.tmp$")
@@ -297,6 +299,49 @@ class DiskCache:
                 except OSError:
                     pass
         return path
+
+    def _get_arrays(self, path: Path, fmt: str, key: str) -> dict | None:
+        """The payload of an entry written by :meth:`_put_arrays`, or None (missing or damaged)."""
+        if not self.readable:
+            return None
+        try:
+            if not path.is_file():
+                return None
+            with np.load(path, allow_pickle=False, mmap_mode=None) as z:
+                arrays = {name: z[name] for name in z.files}
+            if str(arrays.pop("format")) != fmt or str(arrays.pop("key")) != key:
+                raise ValueError("format or key")
+            if str(arrays.pop("sha256")) != _checksum(arrays):
+                raise ValueError("checksum")
+        except Exception:         # any damage is a miss
+            self.rejected += 1
+            return None
+        try:
+            os.utime(path)
+        except OSError:
+            pass
+        return arrays
+
+    def _put_arrays(self, path: Path, fmt: str, key: str, arrays: dict) -> Path | None:
+        if not self.writable:
+            return None
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        meta = {"format": np.array(fmt), "key": np.array(key), "sha256": np.array(_checksum(arrays))}
+        return self._store(path, dict(arrays, **meta))
+
+    def get_importance(self, key: str):
+        """The :class:`~camplace.importance.ImportanceMap` stored under ``key``, or None."""
+        from .importance import ImportanceMap
+
+        arrays = self._get_arrays(self.folder / f"{key}.importance.npz", IMPORTANCE_FORMAT, key)
+        if arrays is None or set(arrays) != {"importance", "access_weight"}:
+            return None
+        return ImportanceMap(arrays["importance"], arrays["access_weight"])
+
+    def put_importance(self, key: str, imp) -> Path | None:
+        """Store an importance map under ``key`` (see :func:`camplace.pipeline.cached_importance`)."""
+        return self._put_arrays(self.folder / f"{key}.importance.npz", IMPORTANCE_FORMAT, key,
+                                {"importance": imp.importance, "access_weight": imp.access_weight})
 
     def get_meshes(self, key: str) -> dict | None:
         """A cell's meshes stored by :meth:`put_meshes` under ``key``, or None when there is no

@@ -17,6 +17,7 @@ one) and the visibility method (any :class:`camplace.visibility.VisibilityMethod
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from dataclasses import dataclass
@@ -78,6 +79,7 @@ def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bo
             support, table = hit.support, hit.table
     prepared = prepare(cell, progress, registry, occupancy=occupancy, table=table, support=support,
                        trace_candidates=trace_candidates, method=method, state=state)
+    prepared.memo["geometry_key"] = key
     complete = support is not None and (table is not None or not (method.traces_candidates and trace_candidates))
     prepared.timings["cache"] = "hit" if complete else "miss"
     if not complete or hit.state is None:
@@ -91,10 +93,30 @@ def plan_cell(cell: Workcell, optimizer: str | Optimizer = "paper-greedy", cache
     t0 = time.perf_counter()
     optimizer = optimizer_named(optimizer) if isinstance(optimizer, str) else optimizer
     prepared = prepare_cell(cell, cache, progress, True, registry, method)
-    imp = importance_for(prepared, registry=registry)
+    imp = cached_importance(prepared, cache, registry)
     result = plan(prepared, imp, progress=progress, optimizer=optimizer)
     result.timings["total"] = time.perf_counter() - t0
     return PlanRun(cell, prepared, imp, result)
+
+
+def cached_importance(prepared: Prepared, cache=None, registry=None) -> ImportanceMap:
+    """:func:`camplace.planner.importance_for` through the disk cache: a re-plan that changes
+    only the camera count (or the optimizer) reuses the importance map of the same geometry
+    and importance settings instead of computing eqs. 1–5 again (0.6 s on the UR3 cell).
+    Only the built-in classification functions are cached (a caller's own registry is not
+    something a key can describe)."""
+    key = prepared.memo.get("geometry_key")
+    if registry is not None or key is None or not hasattr(cache, "get_importance"):
+        return importance_for(prepared, registry=registry)
+    cell = prepared.cell
+    h = hashlib.sha256(f"{key}|{cell.period!r}|".encode())
+    h.update(repr((cell.importance, cell.access_planes, cell.worker_zones, prepared.support.radius)).encode())
+    imp_key = h.hexdigest()[:32]
+    imp = cache.get_importance(imp_key)
+    if imp is None:
+        imp = importance_for(prepared, registry=registry)
+        cache.put_importance(imp_key, imp)
+    return imp
 
 
 def evaluate_cell(cell: Workcell, poses, names=None, cache=None, progress=None, registry=None,

@@ -288,6 +288,10 @@ def test_early_ctrl_c_is_honoured(delay, tmp_path):
         pytest.skip(f"the run ended within {delay} s, before the signal")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
+    if proc.returncode == 1 and "init_import_site" in err:
+        # On a loaded machine the interpreter can still be importing `site` at the delay: the
+        # signal then stops Python itself before any CamPlace code runs (nothing to test).
+        pytest.skip(f"the signal came during Python's own start-up ({delay} s)")
     assert proc.returncode == 130, err
     assert err.strip() == "camplace: cancelled; nothing was written"
     assert not out.exists() and leftovers(tmp_path) == []
@@ -475,8 +479,8 @@ def _damage(kind, entry, other):
 
 
 def table_entries(folder):
-    """The sight-line entries of a cache folder (not the ``.meshes.npz`` entries of loaded meshes)."""
-    return [p for p in folder.glob("*.npz") if not p.name.endswith(".meshes.npz")]
+    """The sight-line entries of a cache folder (not the ``.meshes.npz``/``.importance.npz`` ones)."""
+    return [p for p in folder.glob("*.npz") if not p.name.endswith((".meshes.npz", ".importance.npz"))]
 
 
 @pytest.fixture(scope="module")
@@ -523,16 +527,18 @@ def test_cache_cap_evicts_least_recently_used_and_cache_commands(cold, tmp_path,
     monkeypatch.setenv("CAMPLACE_CACHE_MAX_GB", str(1.5 * size / 1e9))     # room for one entry
     code, _, err = run(["plan", CELL, "--out", tmp_path / "o", "--cache-dir", cache, "--quiet"], capsys)
     assert code == 0, err
-    (meshes,) = cache.glob("*.meshes.npz")          # the cell's meshes, a small entry of its own
+    # The cell's meshes and its importance map are small entries of their own.
+    (meshes,) = cache.glob("*.meshes.npz")
+    (importance,) = cache.glob("*.importance.npz")
     # The older sight-line entry was evicted.
-    assert sorted(p.name for p in cache.iterdir()) == sorted([entry.name, meshes.name, "notes.npz"])
-    size += meshes.stat().st_size
+    assert sorted(p.name for p in cache.iterdir()) == sorted([entry.name, meshes.name, importance.name, "notes.npz"])
+    size += meshes.stat().st_size + importance.stat().st_size
     code, out, _ = run(["cache", "info", "--cache-dir", cache], capsys)
     assert code == 0
-    assert f"folder   {cache}" in out and "entries  2" in out and f"size     {size / 1e6:.1f} MB" in out
+    assert f"folder   {cache}" in out and "entries  3" in out and f"size     {size / 1e6:.1f} MB" in out
     assert f"cap      {1.5 * entry.stat().st_size / 1e9:g} GB" in out
     code, out, _ = run(["cache", "clear", "--cache-dir", cache], capsys)
-    assert code == 0 and out.strip() == f"removed 2 entries ({size / 1e6:.1f} MB) from {cache}"
+    assert code == 0 and out.strip() == f"removed 3 entries ({size / 1e6:.1f} MB) from {cache}"
     assert [p.name for p in cache.iterdir()] == ["notes.npz"]
     monkeypatch.setenv("CAMPLACE_CACHE_MAX_GB", "lots")
     code, _, err = run(["plan", CELL, "--out", tmp_path / "o3", "--cache-dir", cache, "--quiet"], capsys)

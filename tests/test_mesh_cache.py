@@ -138,3 +138,35 @@ def test_a_read_only_cache_still_loads(tmp_path, data_dir):
     finally:
         if cache.is_dir():
             os.chmod(cache, 0o755)
+
+
+def test_a_camera_count_change_reuses_the_importance_map(tmp_path, data_dir, monkeypatch):
+    """plan → the same cell with fewer cameras: eqs. 1–5 are not computed again, and the plan is
+    the one computed without any cache; a changed importance setting computes them anew."""
+    from camplace import pipeline
+    from camplace.cli import main
+
+    computed = []
+    real = pipeline.importance_for
+
+    def counting(*args, **kw):
+        computed.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(pipeline, "importance_for", counting)
+    cell = data_dir / "arm2_cell.toml"
+    cache = tmp_path / "cache"
+    assert main(["plan", str(cell), "--out", str(tmp_path / "a"), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert main(["plan", str(cell), "--out", str(tmp_path / "b"), "--cache-dir", str(cache), "--quiet",
+                 "--max-cameras", "1"]) == 0
+    assert len(computed) == 1
+    assert main(["plan", str(cell), "--out", str(tmp_path / "c"), "--no-cache", "--quiet", "--max-cameras", "1"]) == 0
+    import json
+
+    cached = json.loads((tmp_path / "b" / "plan.json").read_text())
+    fresh = json.loads((tmp_path / "c" / "plan.json").read_text())
+    assert cached["cameras"] == fresh["cameras"] and cached["coverage"] == fresh["coverage"]
+    changed = arm2_variant(tmp_path, "[importance]", "[importance]\nw_v = 2.5")
+    assert main(["plan", str(changed), "--out", str(tmp_path / "d"), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert len(computed) == 3                     # the --no-cache run and the changed weights
+    assert len(list(cache.glob("*.importance.npz"))) == 2
