@@ -58,6 +58,20 @@ def _worker_cpu() -> float:
     return t.user + t.system
 
 
+def _commit() -> str:
+    """HEAD's commit, and the core/ files that differ from it (other work in the shared tree)."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--name-only", "HEAD", "--", "core"], cwd=ROOT, capture_output=True,
+                               text=True, check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (f" + uncommitted {', '.join(dirty)}" if dirty else "")
+
+
 def _summary(run, wall: float, cpu: float, load_before, extra=None) -> dict:
     p = run.plan
     out = {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
@@ -143,6 +157,7 @@ def main(argv=None) -> int:
             "cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
             "python": platform.python_version(), "numpy": np.__version__, "dask": dask.__version__,
             "distributed": distributed.__version__},
+        "commit": _commit(),
         "note": "shared machine: compare wall with the load averages; CPU s is client + workers",
         "runs": runs}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -49,7 +49,7 @@ import numpy as np
 
 from .errors import CellError
 from .progress import report
-from .sight_lines import OcclusionTable, _frustum_rows, occlusion_table, score_orientations_shared
+from .sight_lines import OcclusionTable, _frustum_rows, _live_steps, occlusion_table, score_orientations_shared
 
 #: How ``--scheduler`` is written: a Dask scheduler address, or a local cluster of N processes.
 SCHEDULER_HELP = ("tcp://HOST:PORT (a running `dask scheduler`) or local:N (a local cluster of N worker "
@@ -253,24 +253,19 @@ def _score_step_rows(cell, support, table: OcclusionTable, steps: tuple, pose_se
     :func:`camplace.sight_lines.score_orientations` adds to its scores for that step; ``table``
     holds every candidate's rows at ``steps`` (``bits[i]`` is step ``steps[i]``).
 
-    The same operations on the same arrays as that function's loop (frustum rows, unpack of the
-    live bytes, float32 matrix product over all candidates), so each term is bit-identical to the
-    one-machine term. Returns (steps with a term, (n, K, C) float32 terms).
+    The same operations on the same arrays as that function's step loop (its frustum rows, its
+    ``_live_steps`` plan, the unpack of the live bytes, the float32 product over all candidates),
+    so each term is bit-identical to the one-machine term. Returns (steps with a term, (n, K, C) float32 terms).
     """
     centers_u = cell.grid.centers_of(support.union)
     frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u, half_size) for poses in pose_sets]
+    index = {t: i for i, t in enumerate(steps)}
     done, terms = [], []
-    for i, t in enumerate(steps):
-        sl = support.step_slice(t)
-        w = weights[sl]
-        live = np.nonzero(w > 0)[0]
-        if len(live) == 0:
+    # _live_steps over every step costs a few ms; it is the function score_orientations plans with.
+    for t, live_bytes, pick, columns, w_live in _live_steps(support, weights):
+        if t not in index:
             continue
-        live_bytes = np.unique(live >> 3)
-        pick = np.searchsorted(live_bytes, live >> 3) * 8 + (live & 7)
-        columns = support.pair_union[sl][live]
-        w_live = w[live].astype(np.float32)
-        bits = np.unpackbits(table.bits[i][:, live_bytes], axis=1).astype(bool)[:, pick]
+        bits = np.unpackbits(table.bits[index[t]][:, live_bytes], axis=1).astype(bool)[:, pick]
         terms.append(np.stack([(bits & f[:, columns]).astype(np.float32) @ w_live for f in frus]))
         done.append(t)
     n_pos = len(table.positions)
