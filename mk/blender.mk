@@ -20,7 +20,9 @@
 #                       no crash, the objects after each Ctrl+Z, the .blend kept (out/designer/)
 #   blender-render-check  tier 2: presentation images with and without EGL, the animation, the importance
 #                       display in the GUI (scripts/render_real_check.sh, out/render_real_check/)
-#   test-real-blender   the four tier-2 checks
+#   blender-live-check  tier 2: live coverage in the GUI: G / R typed on a planned camera, the numbers
+#                       and the voxel overlay follow, Ctrl+Z, off (scripts/live_gui.sh, out/live_gui/; ~70 s)
+#   test-real-blender   the five tier-2 checks
 #   docs-images         the real-Blender pictures of the docs, written to docs/images/ (needs .venv)
 #   clean-blender       remove $(EXT_DIST) (wheels/, the venv and the chroot are caches and kept)
 #
@@ -55,7 +57,7 @@ DOCS_IMAGES_OUT ?= $(CAMPLACE_ROOT)/out/docs_images
 .PHONY: blender-wheels bpy-venv extension test-blender blender-chroot blender-real-check \
         blender-real-addon-check blender-designer-check test-real-blender docs-images clean-blender \
         _blender-real-check _blender-real-addon-check _blender-designer-check _test-real-blender \
-        blender-render-check _blender-render-check
+        blender-render-check _blender-render-check blender-live-check _blender-live-check
 
 blender-wheels:
 	$(PYTHON) $(CAMPLACE_ROOT)/scripts/fetch_wheels.py
@@ -109,7 +111,8 @@ test-blender: extension $(BPY_CORE_STAMP)
 # operator, panel and property in the module of that version) and the install of the built zip
 # (test_extension_install.py); the extension build itself is checked once, in test-blender.
 BPY_LTS_TESTS ?= tests/blender/test_addon.py tests/blender/test_extension_install.py tests/blender/test_designer.py \
-                 tests/blender/test_render.py tests/blender/test_voxels.py
+                 tests/blender/test_render.py tests/blender/test_voxels.py tests/blender/test_live.py \
+                 tests/blender/test_live_replan.py
 define BPY_LTS_TIER
 BPY_VENV_$(1)  ?= $$(CAMPLACE_ROOT)/.venv-bpy$(1)
 BPY_STAMP_$(1)  = $$(BPY_VENV_$(1))/.camplace-bpy-venv
@@ -159,7 +162,14 @@ blender-real-addon-check:
 
 test-real-blender:
 	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-real-check _blender-real-addon-check _blender-designer-check \
-	    _blender-render-check
+	    _blender-render-check _blender-live-check
+
+blender-live-check:
+	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-live-check
+
+# Live coverage typed into the GUI (scripts/live_gui.py): G X, R Z on a planned camera, Evaluate, Ctrl+Z, off.
+_blender-live-check: blender-chroot extension
+	$(CAMPLACE_ROOT)/scripts/live_gui.sh $(EXT_LINUX_ZIP)
 
 blender-render-check:
 	@$(ROOT_OR_SKIP); $(SUBMAKE) _blender-render-check

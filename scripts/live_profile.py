@@ -2,10 +2,12 @@
 """Time a re-plan kept in memory and a live-coverage update on a cell, inside the bpy module.
 
 Run with the bpy venv (the extension zip of dist/ is installed into a temporary HOME, as the
-tests do)::
+tests do), or in a real Blender where the extension is installed (scripts/live_profile_real.sh
+does that in the Blender 4.3 chroot)::
 
     ROS_PACKAGE_PATH=.venv/lib/python3.11/site-packages/cmeel.prefix/share \
         .venv-bpy/bin/python scripts/live_profile.py [sample_scenes/ur3_cell/cell.toml] [--profile]
+    blender -b --python scripts/live_profile.py -- [CELL]
 
 Prints the first plan's time, then for a camera-count change and an importance change the
 re-plan's wall and CPU seconds with the add-on's stages (extract, pipeline, write), and the
@@ -42,14 +44,21 @@ def _timed(fn):
 def main(argv):
     cell = Path(next((a for a in argv if not a.startswith("--")), REPO / "sample_scenes/ur3_cell/cell.toml"))
     profile = "--profile" in argv
-    bpy, home = _isolated_bpy()
+    inside_blender = "bpy" in sys.modules   # run by a real Blender with the extension installed
+    if inside_blender:
+        import bpy
+        home = None
+    else:
+        bpy, home = _isolated_bpy()
     try:
-        sys.path.insert(0, str(REPO))
-        from tests.blender.helpers import ensure_built_zip   # rebuilt when older than its sources
-        zip_path = ensure_built_zip("linux-x64")
-        sys.path[:] = [p for p in sys.path if os.path.realpath(p or ".") != str(REPO)]
-        assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
-                                                        enable_on_install=True) == {"FINISHED"}
+        if not inside_blender:
+            sys.path.insert(0, str(REPO))
+            from tests.blender.helpers import ensure_built_zip   # rebuilt when older than its sources
+            zip_path = ensure_built_zip("linux-x64")
+            sys.path[:] = [p for p in sys.path if os.path.realpath(p or ".") != str(REPO)]
+            assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
+                                                            enable_on_install=True) == {"FINISHED"}
+        print(f"Blender {bpy.app.version_string}", flush=True)
         import importlib
         pkg = "bl_ext.user_default.camplace"
         compute = importlib.import_module(f"{pkg}.camplace_addon.compute")
@@ -62,7 +71,7 @@ def main(argv):
                               ("nothing", lambda s: None)):
             change(scene.camplace)
             _, w, c = _timed(lambda: bpy.ops.camplace.plan())
-            timings = compute.LAST_TIMINGS
+            timings = getattr(compute, "LAST_TIMINGS", {})   # absent in add-ons before issue 13
             print(f"re-plan after {label} change: {w:.3f} s wall, {c:.3f} s CPU; stages "
                   + ", ".join(f"{k} {v:.3f}" for k, v in timings.items() if isinstance(v, float)))
         if profile:
@@ -76,8 +85,11 @@ def main(argv):
             pr.disable()
             print("core timings:", {k: v for k, v in run.plan.timings.items()})
             pstats.Stats(pr).sort_stats("cumulative").print_stats(45)
-        live = importlib.import_module(f"{pkg}.camplace_addon.live")
-        if True:
+        try:
+            live = importlib.import_module(f"{pkg}.camplace_addon.live")
+        except ImportError:   # an add-on before issue 13 (a baseline)
+            live = None
+        if live is not None:
             scene.camplace.live_coverage = True
             from mathutils import Euler
             cams = importlib.import_module(f"{pkg}.camplace_addon.results").result_cameras(scene)
@@ -97,8 +109,10 @@ def main(argv):
                 print(f"live update after a {what}: {1000 * w:.1f} ms wall, {1000 * c:.1f} ms CPU; depsgraph "
                       f"change → numbers {1000 * live.STATE.latency:.1f} ms, coverage {100 * live.STATE.coverage:.2f} %")
     finally:
-        shutil.rmtree(home, ignore_errors=True)
+        if home:
+            shutil.rmtree(home, ignore_errors=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    # inside a real Blender: `blender -b --python scripts/live_profile.py -- [CELL]`
+    main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:])
