@@ -172,11 +172,13 @@ def cmd_plan(args, bar) -> int:
         # scheduler that does not answer into one CellError line (exit 2).
         if not args.scheduler_timeout > 0:
             raise CellError(f"--scheduler-timeout {args.scheduler_timeout}: must be a positive number of seconds")
-        from .distributed import DistributedVisibility, connect
+        from .distributed import DistributedVisibility, check_shardable, connect, parse_scheduler
         from .visibility import visibility_method
 
+        base = check_shardable(visibility_method(cell.planner.visibility))
+        parse_scheduler(args.scheduler)          # a bad address or visibility before any cluster starts
         with connect(args.scheduler, args.scheduler_timeout) as client:
-            method = DistributedVisibility(client, visibility_method(cell.planner.visibility))
+            method = DistributedVisibility(client, base)
             run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar, method=method)
     else:
         run = plan_cell(cell, optimizer, cache=_cache(args), progress=bar)

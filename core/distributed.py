@@ -281,6 +281,15 @@ def _score_shared_rows(cell, support, table: OcclusionTable, pose_sets, weights:
 # The method.
 
 
+def check_shardable(base):
+    """``base`` if it is a sight-line method (a table to shard and a frustum test), else the
+    one-line CellError (``paper`` has no table)."""
+    if not getattr(base, "traces_candidates", False) or not hasattr(base, "half_size"):
+        raise CellError(f"--scheduler: the {getattr(base, 'name', base)!r} visibility has no sight-line table to "
+                        "shard; use embree or voxel")
+    return base
+
+
 class DistributedVisibility:
     """A sight-line visibility method (``base``: ``embree`` or ``voxel``) run on a Dask cluster.
 
@@ -296,9 +305,7 @@ class DistributedVisibility:
 
     def __init__(self, client, base, candidate_blocks: int | None = None, step_blocks: int | None = None,
                  scoring: str = "workers", threads_per_task: int = 1):
-        if not getattr(base, "traces_candidates", False) or not hasattr(base, "half_size"):
-            raise CellError(f"--scheduler: the {getattr(base, 'name', base)!r} visibility has no sight-line table to "
-                            "shard; use embree or voxel")
+        check_shardable(base)
         if scoring not in ("workers", "client"):
             raise ValueError(f"scoring={scoring!r}: use 'workers' or 'client'")
         self.client = client
@@ -546,5 +553,5 @@ def _assemble(positions: np.ndarray, far: float, n_steps: int, layout, parts) ->
     return OcclusionTable(positions, tuple(bits), far)
 
 
-__all__ = ["DistributedVisibility", "Shard", "connect", "default_blocks", "local_cluster", "parse_scheduler",
+__all__ = ["DistributedVisibility", "Shard", "check_shardable", "connect", "default_blocks", "local_cluster", "parse_scheduler",
            "shard_layout"]

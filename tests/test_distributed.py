@@ -276,6 +276,21 @@ def test_cli_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x" / "plan.json").exists()
 
 
+@pytest.mark.parametrize("extra, message", [(["--visibility", "paper", "--scheduler", "local:2"], "use embree or voxel"),
+                                            (["--scheduler", "local:none"], "local:N needs a number")])
+def test_cli_refuses_before_a_cluster_starts(tmp_path, capsys, monkeypatch, extra, message):
+    import camplace.distributed as dist
+
+    def no_cluster(*a, **k):
+        raise AssertionError("a cluster was started for a run that is refused")
+
+    monkeypatch.setattr(dist, "connect", no_cluster)
+    code = main(["plan", str(ARM2), "--out", str(tmp_path / "x"), "--no-cache", "--quiet", *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
 def test_core_imports_without_dask_and_names_the_fix(tmp_path):
     code = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
             "import camplace.pipeline, camplace.cli, camplace.distributed\n"
