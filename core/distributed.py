@@ -422,7 +422,7 @@ class DistributedVisibility:
             occ_f.release()
         table = _assemble(positions, cell.camera.far, n_steps, layout, parts)
         self.timings["gather"] = time.perf_counter() - t0
-        self._held = {"table": table, "cell": cell, "support": support, "layout": layout, "traced": futures,
+        self._held = {"table": table, "layout": layout, "traced": futures,
                       "by_steps": None, "by_rows": None, "cell_f": cell_f, "support_f": support_f}
         return table
 
@@ -439,7 +439,7 @@ class DistributedVisibility:
         layout = shard_layout(n_pos, n_steps, self.candidate_blocks or cb, self.step_blocks or sb)
         self._release()
         cell_f, support_f = self._scatter_common(cell, support)
-        held = {"table": table, "cell": cell, "support": support, "layout": layout, "traced": None,
+        held = {"table": table, "layout": layout, "traced": None,
                 "by_steps": None, "by_rows": None, "cell_f": cell_f, "support_f": support_f}
         self._held = held
         return held
