@@ -49,7 +49,7 @@ import numpy as np
 
 from .errors import CellError
 from .progress import report
-from .sight_lines import OcclusionTable, _frustum_rows, _live_steps, occlusion_table, score_orientations_shared
+from .sight_lines import OcclusionTable, occlusion_table, score_orientations_shared, score_terms
 
 #: How ``--scheduler`` is written: a Dask scheduler address, or a local cluster of N processes.
 SCHEDULER_HELP = ("tcp://HOST:PORT (a running `dask scheduler`) or local:N (a local cluster of N worker "
@@ -253,21 +253,12 @@ def _score_step_rows(cell, support, table: OcclusionTable, steps: tuple, pose_se
     :func:`camplace.sight_lines.score_orientations` adds to its scores for that step; ``table``
     holds every candidate's rows at ``steps`` (``bits[i]`` is step ``steps[i]``).
 
-    The same operations on the same arrays as that function's step loop (its frustum rows, its
-    ``_live_steps`` plan, the unpack of the live bytes, the float32 product over all candidates),
-    so each term is bit-identical to the one-machine term. Returns (steps with a term, (n, K, C) float32 terms).
+    :func:`camplace.sight_lines.score_terms` on the shard: the function the one-machine scores
+    are summed from, so each term is bit-identical to the one-machine term. Returns (steps with a term, (n, K, C) float32 terms).
     """
-    centers_u = cell.grid.centers_of(support.union)
-    frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u, half_size) for poses in pose_sets]
-    index = {t: i for i, t in enumerate(steps)}
-    done, terms = [], []
-    # _live_steps over every step costs a few ms; it is the function score_orientations plans with.
-    for t, live_bytes, pick, columns, w_live in _live_steps(support, weights):
-        if t not in index:
-            continue
-        bits = np.unpackbits(table.bits[index[t]][:, live_bytes], axis=1).astype(bool)[:, pick]
-        terms.append(np.stack([(bits & f[:, columns]).astype(np.float32) @ w_live for f in frus]))
-        done.append(t)
+    found = score_terms(cell, support, table, pose_sets, weights, half_size, threads=1, table_steps=steps)
+    done = [t for t, _ in found]
+    terms = [np.stack(rows) for _, rows in found]
     n_pos = len(table.positions)
     return done, (np.stack(terms) if terms else np.zeros((0, len(pose_sets), n_pos), np.float32))
 

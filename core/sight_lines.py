@@ -319,25 +319,46 @@ def score_orientations(cell: Workcell, support: Support, table: OcclusionTable, 
 
     ``pose_sets[k][c]`` is position c's pose in set k (None: not scored). The sight-line
     table is unpacked once per step for all K sets, so extra orientations cost only their
-    frustum test and a matrix product — the occlusion is shared.
+    frustum test and a matrix product — the occlusion is shared. Steps are scored on
+    ``threads`` threads and their float32 terms (:func:`score_terms`) added in step order,
+    so the sums (and the greedy's tie-breaks) are the same on any number of threads.
     """
+    scores = np.zeros((len(pose_sets), len(table.positions)))
+    for _, rows in score_terms(cell, support, table, pose_sets, weights, half_size, threads):
+        for k, row in enumerate(rows):
+            scores[k] += row
+    return scores
+
+
+def score_terms(cell: Workcell, support: Support, table: OcclusionTable, pose_sets, weights,
+                half_size: float = 0.0, threads: int = 1, table_steps=None) -> list:
+    """[(t, [float32 (C,) term of each orientation set])] for every step t with weight left, in
+    step order: what :func:`score_orientations` adds up. ``table_steps``: the steps whose rows
+    ``table`` holds (``bits[i]`` is step ``table_steps[i]``; a shard of a distributed run);
+    steps outside it are left out. Default: every step."""
     centers_u = cell.grid.centers_of(support.union)
     frus = [_frustum_rows(cell, poses, [p is not None for p in poses], centers_u, half_size) for poses in pose_sets]
-    scores = np.zeros((len(pose_sets), len(table.positions)))
+    # The frustum masks transposed once per call, so a step's columns are a fast row gather.
+    frus_t = [np.ascontiguousarray(f.T) for f in frus]
+    index = None if table_steps is None else {int(t): i for i, t in enumerate(table_steps)}
+    steps = [s for s in _live_steps(support, weights) if index is None or s[0] in index]
 
-    def step_scores(step):
+    def step_terms(step):
         t, live_bytes, pick, columns, w_live = step
-        # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0).
-        bits = np.unpackbits(table.bits[t][:, live_bytes], axis=1).astype(bool)[:, pick]
-        return [(bits & f[:, columns]).astype(np.float32) @ w_live for f in frus]
+        # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0),
+        # gathered with np.take; the frustum columns by a row gather of the transposed masks:
+        # numpy's [:, index] on a wide array measured 10x slower (most of a round's time).
+        packed = table.bits[t if index is None else index[t]]
+        if len(live_bytes) != packed.shape[1]:
+            packed = np.take(packed, live_bytes, axis=1)
+        # [:, pick] and the transposed gather both give column-major matrices, as the first
+        # version's were: BLAS sums a column-major product in its own order, and these sums
+        # (and so the greedy's tie-breaks) must stay what they were.
+        bits = np.unpackbits(packed, axis=1).view(bool)[:, pick]
+        return t, [(bits & f_t[columns].T).astype(np.float32) @ w_live for f_t in frus_t]
 
-    # Steps are scored in parallel, but their float32 rows are added in step order, so the
-    # sums (and the greedy's tie-breaks) are the same on any number of threads.
     with ThreadPoolExecutor(_thread_count(threads)) as pool:
-        for rows in pool.map(step_scores, _live_steps(support, weights)):
-            for k, row in enumerate(rows):
-                scores[k] += row
-    return scores
+        return list(pool.map(step_terms, steps))
 
 
 def _live_steps(support: Support, weights) -> list:
