@@ -172,6 +172,10 @@ class LiveState:
     version: int = 0                     # bumped with every new result (the overlay rebuilds)
     last_log: float = 0.0
     last_check: float = 0.0
+    last_tick: float = 0.0
+    #: the longest gap (s) between two timer calls since live coverage was switched on: Blender
+    #: runs the timer between redraws, so a slow viewport (software OpenGL) adds to the latency
+    max_tick_gap: float = 0.0
 
     def clear_numbers(self, message: str) -> None:
         changed = self.seen is not None or message != self.message
@@ -203,12 +207,13 @@ def mark_pending() -> None:
         STATE.pending_since = time.perf_counter()
 
 
-def camera_poses(objs):
-    """(poses, names, key) of camera objects from their world location and rotation; ``key`` is the
-    bytes of their world matrices (what the numbers were computed for)."""
+def camera_poses(objs, depsgraph=None):
+    """(poses, names, key) of camera objects from their world location and rotation (as evaluated
+    in ``depsgraph`` when given); ``key`` is the bytes of their world matrices (what the numbers
+    were computed for)."""
     poses, names, mats = [], [], []
     for obj in objs:
-        mw = obj.matrix_world
+        mw = (obj.evaluated_get(depsgraph) if depsgraph is not None else obj).matrix_world
         loc, rot, _ = mw.decompose()
         poses.append(pose_from_quaternion(tuple(loc), tuple(rot)))
         names.append(obj.name)
@@ -246,7 +251,10 @@ def update(scene) -> bool:
         STATE.clear_numbers("The cell or the settings changed since the last plan: re-plan (Plan Cameras) "
                             "to update the live coverage")
         return False
-    poses, names, key = camera_poses(cams)
+    # the evaluated matrices: right after an undo or a file load the objects' own matrix_world can
+    # be a step behind until the depsgraph is evaluated (seen in Blender 4.3: every camera at the
+    # origin, 0 % for one update); evaluated_depsgraph_get evaluates what is tagged, nothing else
+    poses, names, key = camera_poses(cams, bpy.context.evaluated_depsgraph_get())
     if key == STATE.poses_key and STATE.seen is not None and not STATE.message:
         return False   # e.g. a frame change or a cell object touched without a real change
     t0 = time.perf_counter()
@@ -281,6 +289,9 @@ def tick():
         scene = bpy.context.scene
         before = STATE.version
         now = time.perf_counter()
+        if STATE.last_tick:
+            STATE.max_tick_gap = max(STATE.max_tick_gap, now - STATE.last_tick)
+        STATE.last_tick = now
         if scene is not None and scene.camplace.live_coverage and now - STATE.last_check >= CHECK_EVERY:
             # the periodic look: update() compares the signature (and finds the poses unchanged)
             STATE.last_check = now
@@ -321,7 +332,7 @@ def _on_reset(*_args):
 
 def on_toggle(settings, context):
     """``scene.camplace.live_coverage`` changed: start from a fresh evaluation and maximum."""
-    STATE.max_latency = 0.0
+    STATE.max_latency = STATE.max_tick_gap = 0.0
     STATE.poses_key = b""
     mark_pending()
 
