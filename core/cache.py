@@ -94,6 +94,10 @@ def geometry_key(cell, candidates: np.ndarray) -> str:
 class MemoryCache:
     """The last ``size`` states in memory (thread-safe), for a Blender session."""
 
+    #: It keeps the visibility method's state (built scenes) too, so a hit without one is
+    #: stored again once the state exists.
+    keeps_state = True
+
     def __init__(self, size: int = 2):
         self.size = max(1, int(size))
         self._entries: OrderedDict = OrderedDict()
@@ -163,6 +167,9 @@ class DiskCache:
     ``warn(message)`` is called once when the cache cannot be read or written (default:
     :func:`warnings.warn`); the cache then stops storing and the run goes on.
     """
+
+    #: Files hold no in-memory state: a complete hit is never written again.
+    keeps_state = False
 
     def __init__(self, folder, max_bytes: int | None = None, warn=None):
         self.folder = Path(folder)

@@ -82,7 +82,9 @@ def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bo
     prepared.memo["geometry_key"] = key
     complete = support is not None and (table is not None or not (method.traces_candidates and trace_candidates))
     prepared.timings["cache"] = "hit" if complete else "miss"
-    if not complete or hit.state is None:
+    # A disk hit used to be written back whole (80 MB and an fsync for UR3) only because it
+    # came without the in-memory state, which a file cannot hold anyway.
+    if not complete or (hit.state is None and getattr(cache, "keeps_state", True)):
         cache.put(key, CachedState(prepared.occupancy, prepared.support, prepared.table, prepared.state))
     return prepared
 
