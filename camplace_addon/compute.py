@@ -8,7 +8,9 @@ last two geometries' prepared state (occupancy, support, sight-line table), keye
 step, the candidates, the camera's far limit and the visibility method; not importance
 parameters, access planes, worker zones, camera FOV, camera count or target.  Re-planning after
 changing only those reuses the state and takes seconds; when larger L^d / L^v need a wider support
-the occupancy is still reused.  Nothing is written to disk.
+the occupancy is still reused.  Nothing is written to disk.  :func:`plan` also skips hashing an
+unchanged geometry again and keeps the importance map across a camera-count change (see
+docs/blender_addon.md, "Re-plan in memory").
 
 The functions here take plain data (a Workcell, poses, names) and a ``progress`` callback, so an
 operator binds them with all their inputs on the main thread and hands them to :class:`Job`.
@@ -116,8 +118,9 @@ def _prepare(cell, progress):
         prepared.timings["cache"] = "hit"
         return prepared
     prepared = pipeline.prepare_cell(cell, CACHE, progress, True)
-    # the key prepare_cell stored the state under (hashed once more here, on this slow path only)
-    _LAST.update(cell=cell, key=geometry_key(cell, prepared.candidates))
+    # the key prepare_cell stored the state under (it notes it in memo; hashed here otherwise)
+    key = prepared.memo.get("geometry_key") or geometry_key(cell, prepared.candidates)
+    _LAST.update(cell=cell, key=key)
     return prepared
 
 
