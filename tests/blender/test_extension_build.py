@@ -77,3 +77,22 @@ def test_zip_holds_exactly_the_sources_and_its_wheels(platform, lock):
         per_python = [n for n, info in lock["wheels"].items() if f"{platform}/{python}" in info["targets"]]
         dists = [n.split("-")[0].lower() for n in per_python]
         assert sorted(dists) == sorted({d.lower().replace("-", "_") for d in lock["pins"]}), (platform, python)
+
+
+def test_exclude_patterns_leave_out_caches_and_hidden_files():
+    """The manifest's patterns, through the builder's own matcher: byte-code caches and hidden
+    files inside the packages stay out whatever is lying in the tree."""
+    import importlib.util
+    import tomllib
+
+    spec = importlib.util.spec_from_file_location("camplace_blender_ext", blender_ext_cli())
+    ext = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ext)
+    patterns = tomllib.loads((REPO / "blender_manifest.toml").read_text())["build"]["paths_exclude_pattern"]
+    match = ext.PathPatternMatch(patterns)
+    kept = ["__init__.py", "LICENSE", "core/", "core/sight_lines.py", "camplace_addon/", "camplace_addon/live.py",
+            "camplace_addon/font_atlas.npz"]
+    dropped = ["core/__pycache__/", "core/__pycache__/sight_lines.cpython-311.pyc", "camplace_addon/__pycache__/",
+               "camplace_addon/x.pyc", "core/.hidden", "tests/", "README.md", "benchmarks/", ".git/", "dist/"]
+    assert [p for p in kept if match.test_path(p)] == []
+    assert [p for p in dropped if not match.test_path(p)] == []
