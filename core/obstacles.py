@@ -13,6 +13,7 @@ sight lines that cannot reach the hazard (most of them) before any ray is cast.
 from __future__ import annotations
 
 import threading
+import weakref
 from collections import OrderedDict
 
 import numpy as np
@@ -107,6 +108,8 @@ class MeshObstacles:
         self._hazard: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
         self._building: dict = {}      # step -> Event set when its scene is built
+        #: Per support (weakly keyed), how its sight lines are grouped (sight_lines._LineLayout).
+        self.line_layouts = weakref.WeakKeyDictionary()
         self._spheres = None
         self._split = False
         self._static_scene = None

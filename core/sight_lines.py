@@ -147,6 +147,47 @@ def _lines_near_hazard(reach_row: np.ndarray, by_brick: np.ndarray, starts: np.n
     return cand, pair
 
 
+class _LineLayout:
+    """How the sight lines to one support are grouped: the bricks of :func:`voxel_bricks`, the
+    per-line arrays' columns in brick order (the lines of one brick side by side, so gathering
+    them stays in cache: 2-3x faster than union order) and, per step, the step's pairs by
+    brick. Depends only on the support, so it is kept with the obstacles (see
+    :func:`_line_layout`) and a live camera move does not pay its ~0.1 s (UR3) again."""
+
+    def __init__(self, grid, support: Support, slack: float):
+        self.slack = slack
+        self.brick_of, self.brick_mid, self.brick_radius = voxel_bricks(grid, support.union, slack=slack)
+        self.order = np.argsort(self.brick_of, kind="stable")
+        self.column = np.empty_like(self.order)
+        self.column[self.order] = np.arange(len(self.order))
+        self._steps: dict = {}
+
+    def step_bricks(self, t: int, pu: np.ndarray):
+        """(pair order by brick, run starts): brick k's pairs of step t are
+        ``by_brick[starts[k]:starts[k + 1]]``."""
+        found = self._steps.get(t)
+        if found is None:
+            of = self.brick_of[pu]
+            by_brick = np.argsort(of, kind="stable")
+            found = (by_brick, np.searchsorted(of[by_brick], np.arange(len(self.brick_mid) + 1)))
+            self._steps[t] = found
+        return found
+
+
+def _line_layout(geometry, grid, support: Support, slack: float) -> _LineLayout:
+    """The support's :class:`_LineLayout`, kept on the obstacles object (weakly keyed by the
+    support, so it goes when the support does)."""
+    kept = getattr(geometry, "line_layouts", None)
+    if kept is None:
+        return _LineLayout(grid, support, slack)
+    with geometry._lock:
+        layout = kept.get(support)
+        if layout is None or layout.slack != slack:
+            layout = _LineLayout(grid, support, slack)
+            kept[support] = layout
+    return layout
+
+
 def _padded_spheres(geometry, steps) -> np.ndarray:
     """(T, G, 4) of :meth:`MeshObstacles.hazard_spheres` per step, padded with radius −1."""
     per_step = [geometry.hazard_spheres(t) for t in steps]
@@ -193,13 +234,10 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     origins32 = positions.astype(np.float32)
     blocks = [slice(b, min(b + block, n_pos)) for b in range(0, n_pos, block)]
     slack = float(np.linalg.norm(geometry.samples, axis=1).max()) if len(geometry.samples) else 0.0
-    brick_of, brick_mid, brick_radius = voxel_bricks(grid, support.union, slack=slack)
-    # The per-line arrays keep their voxel columns in brick order, so the lines of one brick
-    # lie side by side and gathering them stays in cache (2-3x faster than union order).
-    order = np.argsort(brick_of, kind="stable")
-    column = np.empty_like(order)
-    column[order] = np.arange(n_u)
-    centers_cols = centers_u[order]
+    layout = _line_layout(geometry, grid, support, slack)
+    brick_of, brick_mid, brick_radius = layout.brick_of, layout.brick_mid, layout.brick_radius
+    column = layout.column
+    centers_cols = centers_u[layout.order]
     spheres = _padded_spheres(geometry, steps)
     # Per position and step, which bricks' lines may meet the hazard; packed along the bricks.
     reach_bits = np.zeros((n_pos, len(steps), (len(brick_mid) + 7) // 8), np.uint8)
@@ -233,9 +271,7 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
             sl_t = support.step_slice(t)
             pu = support.pair_union[sl_t]
             cols = column[pu]
-            # The step's pairs grouped by brick: brick k's pairs are by_brick[starts[k]:starts[k + 1]].
-            by_brick = np.argsort(brick_of[pu], kind="stable")
-            starts = np.searchsorted(brick_of[pu][by_brick], np.arange(len(brick_mid) + 1))
+            by_brick, starts = layout.step_bricks(t, pu)
             scene = upcoming[i].result()
             if i + 2 < len(steps):
                 upcoming.append(builder.submit(geometry.hazard_scene, steps[i + 2]))
