@@ -469,6 +469,16 @@ def _accumulate(grid: Grid, count: np.ndarray, vel_sum: np.ndarray, t0: int, pos
         flat_sum[at, c] += np.bincount(inv, weights=weights[:, c])
 
 
+def _accumulate_still(grid: Grid, count: np.ndarray, body: HazardBody, spacing: float) -> None:
+    """Add a still body's sample points (from its one step) to the counts of every step."""
+    samples = _MaterialSamples(body, spacing)
+    once = np.zeros(grid.size)
+    for _, _, p0, p1 in samples.blocks():
+        idx, inside = grid.index_of(samples.positions([0], p0, p1)[0])
+        once += np.bincount(np.ravel_multi_index(idx[inside].T, grid.shape), minlength=grid.size)
+    count += once[None, :]
+
+
 def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
     """Hazard occupancy and mean velocity per voxel at every step, plus static occupancy.
 
@@ -487,6 +497,12 @@ def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
     total = len(cell.hazards) + 1
     for b, body in enumerate(cell.hazards):
         report(progress, "occupancy", b, total)
+        if t_steps >= 2 and all(np.array_equal(body.vertices[t], body.vertices[0]) for t in range(1, t_steps)):
+            # A body that never moves (a robot's base) fills the same voxels at every step and
+            # its central-difference velocity is exactly zero, so one step's points are counted
+            # for all steps: the same counts and sums, a step's work instead of T.
+            _accumulate_still(grid, count, HazardBody(body.name, body.vertices[:1], body.faces), spacing)
+            continue
         samples = _MaterialSamples(body, spacing)
         for t0, t1, p0, p1 in samples.blocks():
             if t_steps >= 2:
