@@ -185,7 +185,8 @@ class MeshObstacles:
                 if pending is None:
                     pending = self._building[t] = threading.Event()
                     break
-            # Another thread is building this step (prebuild): wait for it, not build it twice.
+            # Another thread is building this step (a caller beside the tracer's prefetch, such
+            # as Blender's live coverage): wait for it, not build it twice.
             pending.wait()
             if not self.keep:
                 break
@@ -202,22 +203,6 @@ class MeshObstacles:
                     del self._building[t]
             pending.set()
         return scene
-
-    def prebuild(self) -> threading.Thread | None:
-        """Start building the kept hazard scenes in a background thread and return it.
-
-        The builds depend only on the meshes, so they can run while the occupancy is computed
-        (one core) instead of beside the ray casting (all cores): on the UR3 cell that takes
-        2.5-4 s of BVH builds off the critical path. Only with ``keep`` (otherwise the scenes
-        would be dropped as soon as built); the first ``max_live`` steps.
-        """
-        if not self.keep:
-            return None
-        steps = range(min(self.cell.steps, self.max_live))
-        thread = threading.Thread(target=lambda: [self.hazard_scene(t) for t in steps], daemon=True,
-                                  name="camplace-hazard-scenes")
-        thread.start()
-        return thread
 
     @property
     def live_scenes(self) -> int:

@@ -107,11 +107,6 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
     limit = cell.planner.memory_limit_gb
     trace = method.traces_candidates and trace_candidates
     counts = cell_counts(cell, radius=need, trace=trace, registry=registry)
-    if state is None and trace and table is None and _early_obstacles(method, cell, limit):
-        # The hazard scenes need only the meshes: built beside the occupancy (one core) they
-        # are ready when the rays start instead of competing with them for the cores.
-        state = method.obstacles(cell, None)
-        state.prebuild()
     if occupancy is None:
         check_stage("occupancy", counts, limit)
         occupancy = compute_occupancy(cell, progress)
@@ -136,17 +131,6 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
         table = method.trace(cell, support, candidates, state, cell.planner.threads, progress)
     timings["sight_lines"] = time.perf_counter() - t0
     return Prepared(cell, occupancy, support, candidates, owner, table, timings, method, state)
-
-
-def _early_obstacles(method, cell: Workcell, limit_gb: float) -> bool:
-    """Whether the method's obstacles can be made before the occupancy and their kept scenes
-    are small beside the memory limit (a quarter of it), so building them before the memory
-    guard has seen the support cannot be what breaks the limit."""
-    if not getattr(method, "obstacles_before_occupancy", False):
-        return False
-    from .budget import KEPT_SCENES, SCENE_TRIANGLE_BYTES, SCENE_VERTEX_BYTES
-    per_scene = sum(len(b.faces) * SCENE_TRIANGLE_BYTES + b.vertices.shape[1] * SCENE_VERTEX_BYTES for b in cell.hazards)
-    return min(cell.steps, KEPT_SCENES) * per_scene <= 0.25 * limit_gb * 1e9
 
 
 def importance_for(prepared: Prepared, params: ImportanceParams | None = None, registry=None) -> ImportanceMap:

@@ -278,17 +278,19 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
             upcoming[i] = None
 
             def hazard_block(sl, pu=pu, cols=cols, by_brick=by_brick, starts=starts, scene=scene, i=i):
-                clear = clear_u[sl][:, cols]
+                # np.take and flat (1-D) indices throughout: numpy's [:, index] and 2-D fancy
+                # indexing of these wide arrays measured several times slower.
+                clear = np.take(clear_u[sl], cols, axis=1)
                 if scene is not None:
                     cand, pair = _lines_near_hazard(reach_bits[sl, i], by_brick, starts)
                     flat = cand * n_u + cols[pair]
-                    # Flat indices: one gather per array instead of a 2-D fancy index.
-                    keep = clear_u[sl].reshape(-1)[flat]
+                    keep = np.take(clear_u[sl].reshape(-1), flat)
                     cand, pair, flat = cand[keep], pair[keep], flat[keep]
                     if len(cand):
-                        hit = occluded(scene, origins32[sl][cand], dirs[sl].reshape(-1, 3)[flat],
-                                       dist[sl].reshape(-1)[flat])
-                        clear[cand[hit], pair[hit]] = False
+                        hit = occluded(scene, np.take(origins32[sl], cand, axis=0),
+                                       np.take(dirs[sl].reshape(-1, 3), flat, axis=0),
+                                       np.take(dist[sl].reshape(-1), flat))
+                        clear.reshape(-1)[cand[hit] * len(cols) + pair[hit]] = False
                 if len(geometry.samples) > 1:
                     reach = dist[sl][:, cols] <= far
                     for offset in geometry.samples[1:]:

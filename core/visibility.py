@@ -72,11 +72,6 @@ class SightLineVisibility:
         pixel rays, counts a voxel that reaches into the view; ``embree`` tests its centre."""
         return cell.grid.voxel_size / 2.0 if self.voxel_obstacles else 0.0
 
-    @property
-    def obstacles_before_occupancy(self) -> bool:
-        """``embree``'s obstacles are the meshes themselves; ``voxel``'s come from the occupancy."""
-        return not self.voxel_obstacles
-
     def obstacles(self, cell: Workcell, occupancy: Occupancy) -> MeshObstacles:
         if self.voxel_obstacles:
             return VoxelObstacles(cell, occupancy, keep=True)

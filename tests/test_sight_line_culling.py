@@ -210,22 +210,29 @@ def test_voxel_obstacles_culled_table_equals_unculled(monkeypatch):
         assert np.array_equal(a, b)
 
 
-def test_prebuilt_scenes_are_built_once_and_shared():
+def test_a_scene_asked_for_by_two_threads_is_built_once():
+    import threading
+
     cell = _thick_cell()
     obstacles = MeshObstacles(cell, keep=True)
     builds = []
     real = obstacles.engine.scene
+    started = threading.Event()
 
-    def counting(parts):
+    def slow(parts):
         builds.append(1)
+        started.set()
+        threading.Event().wait(0.2)            # the other thread asks while this one builds
         return real(parts)
 
-    obstacles.engine.scene = counting
-    thread = obstacles.prebuild()
-    scenes = [obstacles.hazard_scene(t) for t in range(cell.steps)]
-    thread.join()
-    assert len(builds) == cell.steps
-    assert [obstacles.hazard_scene(t) for t in range(cell.steps)] == scenes
+    obstacles.engine.scene = slow
+    got = []
+    first = threading.Thread(target=lambda: got.append(obstacles.hazard_scene(2)))
+    first.start()
+    started.wait()
+    got.append(obstacles.hazard_scene(2))
+    first.join()
+    assert len(builds) == 1 and got[0] is got[1]
 
 
 def test_parallel_step_scoring_is_bit_identical(data_dir):
