@@ -248,14 +248,16 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
         dirs[sl] = d / np.maximum(length, 1e-12)[..., None]
         dist[sl] = length
         reach = length <= far
-        cand, pair = np.nonzero(reach)
-        ok = np.zeros(reach.shape, bool)
         if geometry.static is None:
-            ok = reach
-        elif len(cand):
-            hit = occluded(geometry.static, origins32[sl][cand], dirs[sl][cand, pair], dist[sl][cand, pair])
-            ok[cand[~hit], pair[~hit]] = True
-        clear_u[sl] = ok
+            clear_u[sl] = reach
+        else:
+            flat = np.flatnonzero(reach)
+            ok = np.zeros(reach.size, bool)
+            if len(flat):
+                hit = occluded(geometry.static, np.take(origins32[sl], flat // n_u, axis=0),
+                               np.take(dirs[sl].reshape(-1, 3), flat, axis=0), np.take(dist[sl].reshape(-1), flat))
+                ok[flat[~hit]] = True
+            clear_u[sl] = ok.reshape(reach.shape)
         reach_bits[sl] = np.packbits(reachable_bricks(positions[sl], brick_mid, brick_radius, spheres)
                                      .transpose(0, 2, 1), axis=2)
 
