@@ -311,6 +311,14 @@ def candidates_fitting(counts) -> int:
 
 # --- The parent: one child per member, the extrapolation, the plot --------------------------
 
+def core_blobs() -> dict:
+    """Blob ids (``git hash-object``) of the core files that set the costs, as they are on disk now."""
+    return {f: subprocess.run(["git", "-C", str(ROOT), "hash-object", f], capture_output=True, text=True,
+                              check=False).stdout.strip()
+            for f in ("core/sight_lines.py", "core/obstacles.py", "core/occupancy.py", "core/budget.py",
+                      "core/planner.py")}
+
+
 def run_member(name: str, args, estimate_only: bool = False) -> dict:
     """Run one member in a child process within ``args.timeout`` s; its record (or the failure)."""
     with tempfile.NamedTemporaryFile("r", suffix=".json") as report:
@@ -318,6 +326,7 @@ def run_member(name: str, args, estimate_only: bool = False) -> dict:
                "--base", str(args.base), "--memory-limit-gb", str(args.memory_limit_gb)] \
             + (["--estimate-only"] if estimate_only else [])
         load0 = os.getloadavg()
+        blobs = core_blobs()        # the sources this child imports (others may commit meanwhile)
         t0 = time.perf_counter()
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, check=False)
@@ -329,7 +338,7 @@ def run_member(name: str, args, estimate_only: bool = False) -> dict:
             return {"member": name, "kind": "failed", "exit": proc.returncode, "error": proc.stderr.strip()[-2000:],
                     "loadavg_start": load0}
         rec = json.loads(Path(report.name).read_text())
-    rec.update(process_wall_s=round(wall, 3), loadavg_start=[round(x, 2) for x in load0],
+    rec.update(process_wall_s=round(wall, 3), loadavg_start=[round(x, 2) for x in load0], core_blobs=blobs,
                loadavg_end=[round(x, 2) for x in os.getloadavg()])
     return rec
 
@@ -501,6 +510,8 @@ def main(argv=None) -> int:
                     help="a line member whose sight lines, importance and selection would take longer (predicted "
                          "from the last measured line member's wall seconds and the counts of a first cell/occupancy/"
                          "support run) is measured on every K-th step instead, as with --subset (0: never)")
+    ap.add_argument("--merge", action="store_true",
+                    help="replace only the members run now in --out's existing JSON (same name), keep the others")
     ap.add_argument("--table", action="store_true", help="print the markdown tables of --out's JSON and exit")
     ap.add_argument("--estimate-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--child", help=argparse.SUPPRESS)
@@ -531,9 +542,7 @@ def main(argv=None) -> int:
                "core_uncommitted": subprocess.run(["git", "-C", str(ROOT), "status", "--short", "core"],
                                                   capture_output=True, text=True, check=False).stdout.split("\n")[:-1],
                # Which versions of the files that set the costs were measured (blob ids, `git hash-object`).
-               "core_blobs": {f: subprocess.run(["git", "-C", str(ROOT), "hash-object", f], capture_output=True,
-                                                text=True, check=False).stdout.strip()
-                              for f in ("core/sight_lines.py", "core/obstacles.py", "core/budget.py", "core/planner.py")},
+               "core_blobs": core_blobs(),
                "members": []}
     def report(rec):
         results["members"].append(rec)
@@ -566,6 +575,19 @@ def main(argv=None) -> int:
                 name = f"{name}@{math.ceil(pred / args.max_member_s)}"
         print(f"{name} ...", flush=True)
         report(run_member(name, args, estimate_only=estimate_only))
+    if args.merge and (args.out / "scaling_family.json").is_file():
+        old = json.loads((args.out / "scaling_family.json").read_text())
+        fresh = {r["member"]: r for r in results["members"]}
+        kept = [r for r in old["members"] if r["member"] not in fresh]
+        for r in kept:          # their extrapolated stages are redone below, from the merged set
+            if r.get("kind") == "estimate":
+                r["stages"] = {k: v for k, v in r["stages"].items() if not v.get("extrapolated_from")}
+        rank = {m: i for i, m in enumerate(member_names())}
+        results["members"] = sorted(kept + list(fresh.values()),
+                                    key=lambda r: (rank.get(r["member"].partition("@")[0], 99), r["member"]))
+        results["merged"] = {"members_rerun": sorted(fresh), "earlier_run": {k: old.get(k) for k in
+                                                                            ("date", "git_head", "loadavg_start",
+                                                                             "loadavg_end", "core_blobs")}}
     extrapolate(results["members"])
     results["largest_fitting"] = largest_fitting(results["members"])
     results["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
