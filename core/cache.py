@@ -353,20 +353,12 @@ class DiskCache:
     def get_meshes(self, key: str) -> dict | None:
         """A cell's meshes stored by :meth:`put_meshes` under ``key``, or None when there is no
         entry, it is damaged, or a file it was read from changed since (size or mtime)."""
-        if not self.readable:
+        arrays = self._get_arrays(self.folder / f"{key}.meshes.npz", MESHES_FORMAT, key)
+        if arrays is None:
             return None
-        path = self.folder / f"{key}.meshes.npz"
         try:
-            if not path.is_file():
-                return None
-            with np.load(path, allow_pickle=False, mmap_mode=None) as z:
-                arrays = {name: z[name] for name in z.files}
-            if str(arrays.pop("format")) != MESHES_FORMAT or str(arrays.pop("key")) != key:
-                raise ValueError("format or key")
-            if str(arrays.pop("sha256")) != _checksum(arrays):
-                raise ValueError("checksum")
             files = json.loads(str(arrays.pop("files")))
-        except Exception:         # any damage is a miss; the meshes are read from their files again
+        except (KeyError, ValueError):
             self.rejected += 1
             return None
         for name, size, mtime_ns in files:
@@ -376,10 +368,6 @@ class DiskCache:
                 return None
             if st.st_size != size or st.st_mtime_ns != mtime_ns:
                 return None
-        try:
-            os.utime(path)
-        except OSError:
-            pass
         return arrays
 
     def put_meshes(self, key: str, arrays: dict, files) -> Path | None:
@@ -394,10 +382,8 @@ class DiskCache:
             except OSError:
                 return None        # a file vanished while reading: do not cache what may be stale
             listed.append([name, st.st_size, st.st_mtime_ns])
-        arrays = {k: np.asarray(v) for k, v in arrays.items()}
-        arrays["files"] = np.array(json.dumps(listed, allow_nan=False))
-        meta = {"format": np.array(MESHES_FORMAT), "key": np.array(key), "sha256": np.array(_checksum(arrays))}
-        return self._store(self.folder / f"{key}.meshes.npz", dict(arrays, **meta))
+        arrays = dict(arrays, files=np.array(json.dumps(listed, allow_nan=False)))
+        return self._put_arrays(self.folder / f"{key}.meshes.npz", MESHES_FORMAT, key, arrays)
 
     def entries(self) -> list:
         """(path, size, mtime_ns) of every entry, least recently used first."""
