@@ -176,6 +176,9 @@ class LiveState:
     #: the longest gap (s) between two timer calls since live coverage was switched on: Blender
     #: runs the timer between redraws, so a slow viewport (software OpenGL) adds to the latency
     max_tick_gap: float = 0.0
+    #: ``live_coverage`` as :func:`update` last saw it. The switch is watched there, not by a
+    #: property update callback: with one the bpy 4.2 module crashed (SIGSEGV) at interpreter exit.
+    was_on: bool = False
 
     def clear_numbers(self, message: str) -> None:
         changed = self.seen is not None or message != self.message
@@ -226,9 +229,13 @@ def update(scene) -> bool:
 
     Main thread only (the timer calls it; tests call it directly).  Never writes to ``scene``.
     """
+    on = bool(scene.camplace.live_coverage)
+    if on and not STATE.was_on:
+        on_toggle()
+    STATE.was_on = on
     if STATE.pending_since is None:
         return False
-    if not scene.camplace.live_coverage:
+    if not on:
         STATE.pending_since = None
         return False
     if compute.ACTIVE_JOBS:
@@ -330,8 +337,9 @@ def _on_reset(*_args):
     mark_pending()
 
 
-def on_toggle(settings, context):
-    """``scene.camplace.live_coverage`` changed: start from a fresh evaluation and maximum."""
+def on_toggle() -> None:
+    """``scene.camplace.live_coverage`` was switched on (seen by :func:`update`): start from a
+    fresh evaluation and maximum."""
     STATE.max_latency = STATE.max_tick_gap = 0.0
     STATE.poses_key = b""
     mark_pending()

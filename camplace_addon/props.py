@@ -156,7 +156,7 @@ class CamPlaceSettings(bpy.types.PropertyGroup):
                                        "of selected cameras", subtype="FACTOR", default=0.0)
     evaluation_signature: StringProperty(name="Evaluation Cell", description="The cell the evaluation was computed for")
     waypoints: CollectionProperty(type=CamPlaceWaypoint)
-    live_coverage: BoolProperty(name="Live Coverage", default=False, update=lambda self, context: _live_toggled(self, context),
+    live_coverage: BoolProperty(name="Live Coverage", default=False,
                                 description="Update the planned cameras' coverage and the covered voxels while a "
                                 "camera is moved (uses the last plan's state kept in memory)")
 
@@ -292,11 +292,6 @@ def migrate_legacy(data=None) -> list:
             scene.camplace.cell_name = str(scene["camplace_cell_name"])
             del scene["camplace_cell_name"]
     return unknown
-
-
-def _live_toggled(settings, context):
-    from . import live   # imported here: live's panel module imports this one
-    live.on_toggle(settings, context)
 
 
 @persistent
