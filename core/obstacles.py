@@ -54,11 +54,6 @@ def _compact(vertices: np.ndarray, faces: np.ndarray):
     return first, inverse[faces]
 
 
-def _still(vertices: np.ndarray) -> bool:
-    """Whether a hazard body stands still over the whole cycle (e.g. the robot's base)."""
-    return all(np.array_equal(vertices[t], vertices[0]) for t in range(1, vertices.shape[0]))
-
-
 def _halves(vertices: np.ndarray, faces: np.ndarray) -> list:
     """Vertex indices of a body's two halves along its longest principal axis at step 0 (one
     group for tiny bodies): two spheres bound a long link far tighter than one. A face goes
@@ -138,7 +133,7 @@ class MeshObstacles:
         self._still_parts, self._moving = [], []
         for body in self.cell.hazards:
             kept, faces = _compact(body.vertices, body.faces)
-            if _still(body.vertices):
+            if body.still:
                 self._still_parts.append((body.vertices[0] if kept is None else body.vertices[0, kept], faces))
             else:
                 self._moving.append((body.vertices, kept, faces, _halves(body.vertices, body.faces)))

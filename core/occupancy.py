@@ -497,7 +497,7 @@ def compute_occupancy(cell: Workcell, progress=None) -> Occupancy:
     total = len(cell.hazards) + 1
     for b, body in enumerate(cell.hazards):
         report(progress, "occupancy", b, total)
-        if t_steps >= 2 and all(np.array_equal(body.vertices[t], body.vertices[0]) for t in range(1, t_steps)):
+        if t_steps >= 2 and body.still:
             # A body that never moves (a robot's base) fills the same voxels at every step and
             # its central-difference velocity is exactly zero, so one step's points are counted
             # for all steps: the same counts and sums, a step's work instead of T.

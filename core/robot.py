@@ -409,12 +409,3 @@ def check_part_sizes(vertices: list, steps: int, memory_limit_gb: float) -> None
 def place_parts(parts: list) -> tuple:
     """Hazard bodies (world vertices at every step) of :func:`robot_parts`' parts."""
     return tuple(HazardBody(name, apply(transforms, verts), faces) for name, transforms, verts, faces in parts)
-
-
-def robot_hazards(spec: RobotSpec, times: np.ndarray, cell_dir: Path, memory_limit_gb: float | None = None) -> tuple:
-    """Hazard bodies (one per link with geometry, one per tool) sampled at ``times``.
-
-    With ``memory_limit_gb``, the sampled vertices are budgeted (:func:`core.budget.check_hazards`)
-    after the meshes are read and before forward kinematics allocates anything per step.
-    """
-    return place_parts(robot_parts(spec, times, cell_dir, memory_limit_gb))

@@ -42,6 +42,12 @@ class HazardBody:
     def steps(self) -> int:
         return int(self.vertices.shape[0])
 
+    @property
+    def still(self) -> bool:
+        """Whether the body stands still over the whole cycle (e.g. a robot's base): the same
+        vertices at every step, compared step by step so no (T, V, 3) temporary is made."""
+        return all(np.array_equal(self.vertices[t], self.vertices[0]) for t in range(1, self.steps))
+
 
 @dataclass(frozen=True)
 class MountVolume:
