@@ -40,10 +40,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 from camplace import pipeline  # noqa: E402
-from camplace.cellfile import load_cell  # noqa: E402
-from camplace.distributed import DistributedVisibility, connect  # noqa: E402
-from camplace.planner import plan  # noqa: E402
-from camplace.visibility import visibility_method  # noqa: E402
+from camplace.cell.cellfile import load_cell  # noqa: E402
+from camplace.visibility.distributed import DistributedVisibility, connect  # noqa: E402
+from camplace.stages import plan  # noqa: E402
+from camplace.visibility.method import visibility_method  # noqa: E402
 
 
 def _cpu_self() -> float:
@@ -92,7 +92,7 @@ def one_machine(cell_path: Path, threads: int) -> tuple:
 
 def on_cluster(cell_path: Path, workers: int) -> tuple:
     t0 = time.perf_counter()
-    # What `camplace plan --scheduler local:N` starts (core/distributed.py connect / local_cluster).
+    # What `camplace plan --scheduler local:N` starts (core/visibility/distributed.py connect / local_cluster).
     with connect(f"local:{workers}") as client:
         startup = time.perf_counter() - t0
         cell = load_cell(cell_path, {})

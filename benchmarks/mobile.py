@@ -5,7 +5,7 @@
 Scenario 1 (sample_scenes/mobile_manipulator/cell.toml): one robot and one human position, the
 smallest sensor set that sees the whole human. Scenario 2 (scenario2.toml): 16 robot x 9 human
 positions, the best single sensor and its cost per robot position. Each runs end to end through
-:func:`camplace.mobile_plan.plan_mobile` (what ``camplace plan`` runs) in a fresh process, and
+:func:`camplace.mobile.pipeline.plan_mobile` (what ``camplace plan`` runs) in a fresh process, and
 records the time per stage, rays cast, peak resident memory, the result and the paper's numbers
 beside it. ``--scaling`` also times the candidate scan alone for subsets of positions, of
 orientations and of configurations (scenario 2's cell), to show how the time grows.
@@ -40,8 +40,8 @@ PAPER = {
 
 def _one(scenario: str, threads: int | None) -> dict:
     """Run one scenario in this process (called in a child process, so peak memory is its own)."""
-    from camplace.mobile_cell import parse_mobile_cell
-    from camplace.mobile_plan import plan_document, plan_mobile
+    from camplace.mobile.cell import parse_mobile_cell
+    from camplace.mobile.pipeline import plan_document, plan_mobile
 
     spec = parse_mobile_cell(CELLS[scenario], {"threads": threads})
     t0 = time.perf_counter()
@@ -70,10 +70,10 @@ def _scaling(threads: int | None) -> dict:
     from dataclasses import replace
 
     import numpy as np
-    from camplace.human_visibility import scan
-    from camplace.mobile_cell import parse_mobile_cell
-    from camplace.mobile_plan import prepare_world, with_candidates
-    from camplace.mounted import Candidates, candidates, orientation_set
+    from camplace.mobile.human_visibility import scan
+    from camplace.mobile.cell import parse_mobile_cell
+    from camplace.mobile.pipeline import prepare_world, with_candidates
+    from camplace.mobile.mounts import Candidates, candidates, orientation_set
 
     spec = parse_mobile_cell(CELLS["2"], {"threads": threads})
     world = prepare_world(spec)

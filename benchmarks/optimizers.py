@@ -53,12 +53,12 @@ def main():
                     help="also time one uncached prepare (the sight lines), to compare whole plans")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "optimizers.json")
     args = ap.parse_args()
-    from camplace.cache import DiskCache
-    from camplace.cellfile import load_cell
+    from camplace.io.cache import DiskCache
+    from camplace.cell.cellfile import load_cell
     from camplace.errors import CellError
-    from camplace.optimizers import Exact, LocalSearch, OrientationGreedy, PaperGreedy
+    from camplace.selection.optimizers import Exact, LocalSearch, OrientationGreedy, PaperGreedy
     from camplace.pipeline import default_cache_dir, importance_for, prepare_cell
-    from camplace.planner import plan
+    from camplace.stages import plan
 
     counts = [int(c) for c in args.counts.split(",")]
     results = json.loads(args.out.read_text()) if args.out.exists() else {}

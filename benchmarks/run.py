@@ -35,10 +35,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from camplace.camera import look_at  # noqa: E402
-from camplace.cellfile import load_cell  # noqa: E402
-from camplace.planner import evaluate, importance_for, plan, prepare  # noqa: E402
-from camplace.sight_lines import occlusion_table  # noqa: E402
+from camplace.cell.camera import look_at  # noqa: E402
+from camplace.cell.cellfile import load_cell  # noqa: E402
+from camplace.stages import evaluate, importance_for, plan, prepare  # noqa: E402
+from camplace.visibility.sight_lines import occlusion_table  # noqa: E402
 
 
 def timed(fn, *args, **kw):

@@ -22,11 +22,11 @@ Every member runs in its own child process (``--child``), so its peak resident m
 own: a thread samples ``/proc/self/statm`` every :data:`SAMPLE_S` s and records the largest
 resident set of each stage; ``VmHWM`` gives the process peak. Per stage the child records wall
 seconds (``time.perf_counter``) and CPU seconds of all its threads (``time.process_time``).
-The stages are run one at a time, as ``camplace.planner.prepare`` would run them: occupancy
-(:func:`~camplace.occupancy.compute_occupancy`), support (:func:`~camplace.support.build_support`),
+The stages are run one at a time, as ``camplace.stages.prepare`` would run them: occupancy
+(:func:`~camplace.geometry.occupancy.compute_occupancy`), support (:func:`~camplace.geometry.support.build_support`),
 sight lines (``prepare`` given that occupancy and support: its budget check, the obstacle scenes
-and the table), importance (:func:`~camplace.planner.importance_for`) and selection
-(:func:`~camplace.planner.plan`, ``paper-greedy``, at most 3 cameras per robot).
+and the table), importance (:func:`~camplace.stages.importance_for`) and selection
+(:func:`~camplace.stages.plan`, ``paper-greedy``, at most 3 cameras per robot).
 
 Writes ``scaling_family.json`` and ``scaling_family.png`` to ``--out``; docs/scaling.md
 discusses them.
@@ -96,8 +96,8 @@ def line_cell(base, robots: int, memory_limit_gb: float, spacing: float = SPACIN
     (m, world): front and rear rails along the whole line at the height of the UR3 front bar,
     two ceiling rails, and the UR3 cell's left/right posts beside every table.
     """
-    from camplace.grid import Grid
-    from camplace.workcell import HazardBody, MountVolume, TriMesh, validate_workcell
+    from camplace.geometry.grid import Grid
+    from camplace.cell.workcell import HazardBody, MountVolume, TriMesh, validate_workcell
 
     steps = base.steps
     length = PITCH * robots
@@ -145,8 +145,8 @@ def subsample_steps(cell, stride: int):
 def build_member(name: str, base_path: Path, memory_limit_gb: float):
     """The Workcell of member ``name``: ``ur3``, ``line<n>``, or either with ``@<k>`` (every
     k-th step of its cycle only)."""
-    from camplace.cellfile import load_cell
-    from camplace.workcell import validate_workcell
+    from camplace.cell.cellfile import load_cell
+    from camplace.cell.workcell import validate_workcell
 
     head, _, stride = name.partition("@")
     base = load_cell(base_path)
@@ -234,11 +234,12 @@ def run_child(name: str, base_path: Path, memory_limit_gb: float, estimate_only:
                          "peak_rss_bytes": sampler.peaks.get(stage, 0), "hwm_after_bytes": vm_hwm(), **extra}
 
     begin("cell")
-    from camplace.budget import cell_counts, check_stage, plan_memory
+    from camplace.budget import check_stage, plan_memory
+    from camplace.stages import cell_counts
     from camplace.importance import support_radius
-    from camplace.occupancy import compute_occupancy
-    from camplace.planner import importance_for, plan, prepare
-    from camplace.support import build_support
+    from camplace.geometry.occupancy import compute_occupancy
+    from camplace.stages import importance_for, plan, prepare
+    from camplace.geometry.support import build_support
 
     cell = build_member(name, base_path, memory_limit_gb)
     end("cell")
@@ -315,8 +316,8 @@ def core_blobs() -> dict:
     """Blob ids (``git hash-object``) of the core files that set the costs, as they are on disk now."""
     return {f: subprocess.run(["git", "-C", str(ROOT), "hash-object", f], capture_output=True, text=True,
                               check=False).stdout.strip()
-            for f in ("core/sight_lines.py", "core/obstacles.py", "core/occupancy.py", "core/budget.py",
-                      "core/planner.py")}
+            for f in ("core/visibility/sight_lines.py", "core/visibility/obstacles.py", "core/geometry/occupancy.py", "core/budget.py",
+                      "core/stages.py")}
 
 
 def run_member(name: str, args, estimate_only: bool = False) -> dict:

@@ -9,7 +9,10 @@ referenced by others (property groups) come first.
 
 import bpy
 
-from . import cli, live, mobile, ops, panels, props, render, robot, voxels
+from . import cli, live
+from .ui import mobile, ops, panels, props
+from .render import operators as render
+from .scene import robot, voxels
 
 _MODULES = (props, ops, robot, panels, render, voxels, live, mobile, cli)
 

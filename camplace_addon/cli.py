@@ -26,10 +26,12 @@ import bpy
 
 from ..core import pipeline
 from ..core.errors import Cancelled, CellError
-from ..core.export import read_camera_file, write_outputs
-from ..core.planner import builtin_optimizers
-from ..core.workcell import VISIBILITY_METHODS, validate_workcell
-from . import compute, extract, render, results, scene_build
+from ..core.io.export import read_camera_file, write_outputs
+from ..core.selection.registry import builtin_optimizers
+from ..core.cell.workcell import VISIBILITY_METHODS, validate_workcell
+from . import compute
+from .scene import extract, results, build as scene_build
+from .render import operators as render
 
 _HANDLE = None
 

@@ -2,9 +2,9 @@
 """The core's computations for the add-on, runnable in a worker thread (no ``bpy`` here).
 
 Every function goes through :mod:`core.pipeline` (the one pipeline the ``camplace`` command
-line calls too) with the session cache :data:`CACHE`, a :class:`core.cache.MemoryCache` of the
+line calls too) with the session cache :data:`CACHE`, a :class:`core.io.cache.MemoryCache` of the
 last two geometries' prepared state (occupancy, support, sight-line table), keyed by
-:func:`core.cache.geometry_key` — grid, the cycle's times, every hazard and static mesh at every
+:func:`core.io.cache.geometry_key` — grid, the cycle's times, every hazard and static mesh at every
 step, the candidates, the camera's far limit and the visibility method; not importance
 parameters, access planes, worker zones, camera FOV, camera count or target.  Re-planning after
 changing only those reuses the state and takes seconds; when larger L^d / L^v need a wider support
@@ -25,11 +25,12 @@ import numpy as np
 
 from ..core import pipeline
 from ..core.importance import support_radius
-from ..core.planner import candidate_positions, importance_for, optimizer_named, prepare
-from ..core.planner import plan as planner_plan
-from ..core.cache import MemoryCache, geometry_key
+from ..core.selection.registry import optimizer_named
+from ..core.stages import candidate_positions, importance_for, prepare
+from ..core.stages import plan as planner_plan
+from ..core.io.cache import MemoryCache, geometry_key
 from ..core.errors import Cancelled
-from .colours import importance_shade
+from .scene.colours import importance_shade
 
 CACHE = MemoryCache(size=2)
 
@@ -57,7 +58,7 @@ _IMPORTANCE = {"key": None, "occupancy": None, "map": None}
 
 
 def _importance_of(prepared):
-    """:func:`core.planner.importance_for` of ``prepared``, reused while its inputs are the same.
+    """:func:`core.stages.importance_for` of ``prepared``, reused while its inputs are the same.
 
     The importance map depends on the occupancy (kept by the session cache: the same object while
     the geometry is unchanged), the grid, the cycle's times, the importance parameters, access
@@ -85,7 +86,7 @@ _LAST = {"cell": None, "key": None}
 
 
 def _same_geometry(a, b) -> bool:
-    """True when cells ``a`` and ``b`` agree in everything :func:`core.cache.geometry_key` covers.
+    """True when cells ``a`` and ``b`` agree in everything :func:`core.io.cache.geometry_key` covers.
 
     The hazards are compared by identity: :func:`.extract.extract_workcell` hands back the very
     HazardBody of the last extraction for a rigid hazard whose mesh and matrices at every sampled

@@ -4,14 +4,14 @@
 How it stays cheap enough to run while a camera is dragged (G / R in the viewport):
 
 - A plan or an evaluation leaves its prepared state in memory (:func:`remember`: the
-  :class:`core.planner.Prepared` — occupancy, support, the visibility method's kept Embree scenes —
+  :class:`core.stages.Prepared` — occupancy, support, the visibility method's kept Embree scenes —
   and the importance map), together with the cell's signature (:func:`results.cell_signature`) at
   that moment.  Nothing is extracted from the scene again while the cell stays the same.
 - A ``depsgraph_update_post`` handler only notes *that* a result camera (or an object of the cell,
   or the scene's settings) changed and when: no computation happens inside it.
 - A timer (every :data:`INTERVAL` s) recomputes when something is pending: the result cameras'
-  poses from their world matrices, then what :func:`core.planner.evaluate` (``camplace
-  evaluate``) computes for those poses, through :meth:`core.planner.Prepared.seen` — the same
+  poses from their world matrices, then what :func:`core.stages.evaluate` (``camplace
+  evaluate``) computes for those poses, through :meth:`core.stages.Prepared.seen` — the same
   numbers (the tests compare them to 1e-9).  Sight lines depend on a camera's position only: each
   position's table is traced once and kept (:meth:`LiveBase.seen_of`), so turning a camera costs
   a frustum test and moving it one position's sight lines.
@@ -44,12 +44,13 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
-from ..core.camera import pose_from_quaternion
-from ..core.coverage import relative_coverage
-from . import compute, results
-from .colours import COVERED, UNCOVERED
-from .extract import cycle_frames, role
-from .panels import _Panel
+from ..core.cell.camera import pose_from_quaternion
+from ..core.selection.coverage import relative_coverage
+from . import compute
+from .scene import results
+from .scene.colours import COVERED, UNCOVERED
+from .scene.extract import cycle_frames, role
+from .ui.panels import _Panel
 
 #: Seconds between the timer's looks at the pending flag: with an evaluation of a few ms on the
 #: UR3 cell, a move is answered within INTERVAL + that, well inside the 0.2 s asked for.
@@ -68,7 +69,7 @@ _WATCHED = set(results.CELL_ROLES) | {results.RESULT_ROLE}
 class LiveBase:
     """What a plan or evaluation left for live updates (no bpy data: names and arrays only).
 
-    ``prepared`` (:class:`core.planner.Prepared`) and ``importance``
+    ``prepared`` (:class:`core.stages.Prepared`) and ``importance``
     (:class:`core.importance.ImportanceMap`) are the run's; ``signature`` the cell's signature
     (:func:`results.cell_signature`) when the run's result was written; ``source`` says which run.
     """
@@ -84,12 +85,12 @@ class LiveBase:
     rows: OrderedDict = field(default_factory=OrderedDict)
 
     def __post_init__(self):
-        # importance of every support pair, as core.planner.evaluate gathers it (float64)
+        # importance of every support pair, as core.stages.evaluate gathers it (float64)
         self.weights = self.prepared.support.gather(self.importance.importance).astype(np.float64)
         self.total = float(self.weights.sum())
 
     def seen_of(self, pose) -> np.ndarray:
-        """(S,) bool: the support pairs ``pose`` sees — :meth:`core.planner.Prepared.seen`.
+        """(S,) bool: the support pairs ``pose`` sees — :meth:`core.stages.Prepared.seen`.
 
         Sight lines depend on the camera's position only, its orientation only picks the pairs
         inside the frustum; so each position's occlusion table is traced once (the visibility
@@ -120,7 +121,7 @@ class LiveBase:
 
     def evaluate(self, poses, names):
         """(coverage, [(name, gain, cumulative coverage)], seen (S,) bool) of the camera set, as
-        :func:`core.planner.evaluate` computes them (each camera's marginal gain in list order)."""
+        :func:`core.stages.evaluate` computes them (each camera's marginal gain in list order)."""
         seen_all = np.zeros(self.prepared.support.pairs, bool)
         cameras = []
         for name, pose in zip(names, poses):
@@ -451,7 +452,7 @@ class CAMPLACE_PT_live(_Panel, bpy.types.Panel):
         if STATE.message:
             box = layout.box()
             box.alert = True
-            from .panels import _wrap
+            from .ui.panels import _wrap
             for i, line in enumerate(_wrap(STATE.message, 40)):
                 box.label(text=line, icon="INFO" if i == 0 else "BLANK1")
             return

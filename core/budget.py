@@ -44,7 +44,7 @@ def paper_seconds(poses: int, steps: int, pixels: int, grid_shape) -> float:
 MAX_VOXELS = 2 ** 32
 MAX_STEPS = 1_000_000
 MAX_CANDIDATES = 100_000_000
-#: Bytes per candidate position while :func:`core.planner.candidate_positions` builds them:
+#: Bytes per candidate position while :func:`core.stages.candidate_positions` builds them:
 #: 3 meshgrid axes + the stacked (n, 3) copy + the concatenated copy (float64) + owner (int64) x 2.
 CANDIDATE_BYTES = 3 * 8 + 3 * 8 + 3 * 8 + 2 * 8
 #: Bytes per hazard vertex per step: world positions, velocities and one work copy, (3,) float64 each.
@@ -116,7 +116,7 @@ def check_dense_counts(shape, voxel_size: float, steps: int, radius: float, limi
 
 
 def volume_candidates(lo, hi, spacing: float) -> int:
-    """Candidates of one mount volume, as :func:`core.planner.candidate_positions` lays them out:
+    """Candidates of one mount volume, as :func:`core.stages.candidate_positions` lays them out:
     floor(extent / spacing) + 1 per axis (Python ints; may be astronomically large, never allocated)."""
     count = 1
     for a in range(3):
@@ -136,7 +136,7 @@ def check_candidates(mount_volumes, limit_gb: float) -> int:
     """Refuse mount volumes whose candidate positions would not fit the memory limit (or the hard
     cap :data:`MAX_CANDIDATES`) before anything allocates them; the candidate count otherwise.
 
-    Call it before :func:`core.planner.candidate_positions`.
+    Call it before :func:`core.stages.candidate_positions`.
     """
     total = 0
     for i, v in enumerate(mount_volumes):
@@ -172,10 +172,10 @@ def check_hazards(vertices: int, links: int, steps: int, limit_gb: float) -> int
 
 # --- Peak memory of a plan ------------------------------------------------------------------
 # One estimate, from counts only, used both to refuse a stage before it allocates
-# (:func:`check_stage`, called by :func:`core.planner.prepare`) and by ``camplace info``.
+# (:func:`check_stage`, called by :func:`core.stages.prepare`) and by ``camplace info``.
 
 #: Work space (bytes) of one block of the occupancy: sample positions of a block of steps and
-#: points with their triangle corners, inward nudge and velocities (:mod:`core.occupancy`).
+#: points with their triangle corners, inward nudge and velocities (:mod:`core.geometry.occupancy`).
 OCCUPANCY_CHUNK_BYTES = 128 * 2 ** 20
 #: Bytes per sample point per step inside such a block (measured peak of the block's temporaries).
 POINT_STEP_BYTES = 400
@@ -223,7 +223,7 @@ TABLE_BLOCK_PAIR_BYTES = 60
 SCORE_PAIR_BYTES = 8
 #: glibc's largest mmap threshold: freed arrays above it go back to the system, smaller ones may not.
 MMAP_THRESHOLD = 32 * 2 ** 20
-#: Hazard scenes kept at most (core.obstacles.MAX_LIVE_SCENES).
+#: Hazard scenes kept at most (core.visibility.obstacles.MAX_LIVE_SCENES).
 KEPT_SCENES = 128
 #: Share of (step, voxel) pairs in the support, and of grid voxels in their union, assumed while
 #: the support is not known yet (measured 24-35 % and 38-59 % on the sample cells).
@@ -289,7 +289,7 @@ def plan_memory(c: PlanCounts) -> dict:
 
     Each stage is what stays resident from the earlier ones plus its own work arrays; the
     plan's peak is the largest (:func:`peak_bytes`). ``camplace info`` prints it and
-    :func:`core.planner.prepare` refuses a stage with :func:`check_stage` before allocating it.
+    :func:`core.stages.prepare` refuses a stage with :func:`check_stage` before allocating it.
     """
     t, n = int(c.steps), c.voxels
     tn = t * n
@@ -371,34 +371,3 @@ def check_stage(stage: str, counts: PlanCounts, limit_gb: float) -> int:
                         f"{counts.steps} steps, {sum(int(b[1]) for b in counts.bodies)} hazard triangles, "
                         f"{counts.candidates} candidates); {_FIXES[stage]} (or raise planner.memory_limit_gb)")
     return need
-
-
-def cell_counts(cell, support=None, radius: float | None = None, trace: bool = True, registry=None) -> PlanCounts:
-    """The :class:`PlanCounts` of a :class:`~core.workcell.Workcell` (sample counts from each
-    mesh's edge lengths and bounding box, nothing sampled); ``support`` (a
-    :class:`~core.support.Support`) makes the pair counts exact; ``radius`` (m) overrides the
-    importance's support radius."""
-    import os
-
-    from .importance import support_radius
-    from .occupancy import sample_counts
-
-    spacing = cell.grid.voxel_size / 2.0
-    radius = support_radius(cell.importance, registry) if radius is None else radius
-    bodies = tuple((b.vertices.shape[1], len(b.faces)) + sample_counts(b, spacing) for b in cell.hazards)
-    statics = []
-    for m in cell.static:
-        from .workcell import HazardBody
-
-        body = HazardBody(m.name, m.vertices[None], m.faces)
-        statics.append((len(m.vertices), len(m.faces)) + sample_counts(body, spacing))
-    pairs = union = max_step = None
-    if support is not None:
-        pairs, union = support.pairs, len(support.union)
-        max_step = int(max(support.offsets[1:] - support.offsets[:-1])) if support.steps else 0
-    candidates = candidate_count(cell.mount_volumes)
-    return PlanCounts(grid_shape=tuple(int(s) for s in cell.grid.shape), steps=cell.steps,
-                      radius_voxels=math.ceil(float(radius) / cell.grid.voxel_size), bodies=bodies,
-                      statics=tuple(statics), candidates=int(candidates), pairs=pairs, union=union,
-                      max_step_pairs=max_step, threads=cell.planner.threads or (os.cpu_count() or 1),
-                      visibility=cell.planner.visibility, trace=trace)

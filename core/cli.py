@@ -37,18 +37,26 @@ def _import_core() -> None:
         # only a fresh process is affected, and a user's own setting wins.
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
-    from .cache import DiskCache
-    from .cellfile import load_cell
-    from .export import check_output_dir, read_camera_file, write_outputs
-    from .pipeline import cell_info, default_cache_dir, evaluate_cell, evaluation_files, notices, plan_cell, plan_files
-    from .planner import builtin_optimizers
-    from .workcell import VISIBILITY_METHODS
+    from .cell.cellfile import load_cell
+    from .cell.workcell import VISIBILITY_METHODS
+    from .io.cache import DiskCache
+    from .io.export import check_output_dir, read_camera_file, write_outputs
+    from .pipeline import (
+        cell_info,
+        default_cache_dir,
+        evaluate_cell,
+        evaluation_files,
+        notices,
+        plan_cell,
+        plan_files,
+    )
+    from .selection.registry import builtin_optimizers
 
 
 def _bind_writer(interrupts: Interrupts, written: list) -> None:
     """``write_outputs`` for the cmd_* functions: holds signals off during the swap and records
     what was written (for an honest message when a signal comes after that)."""
-    from . import export
+    from .io import export
 
     def write(out_dir, files):
         paths = export.write_outputs(out_dir, files, interrupts=interrupts)
@@ -143,8 +151,8 @@ def _print_cameras(result, out=None):
 
 
 def _mobile(args) -> bool:
-    """Whether args.cell is a mobile-manipulator cell ([mobile]; handled by camplace.mobile_cli)."""
-    from .mobile_cell import is_mobile_cell
+    """Whether args.cell is a mobile-manipulator cell ([mobile]; handled by camplace.mobile.cli)."""
+    from .mobile.cell import is_mobile_cell
 
     return is_mobile_cell(args.cell)
 
@@ -153,7 +161,7 @@ def cmd_plan(args, bar) -> int:
     if _mobile(args):
         if args.scheduler:
             raise CellError("--scheduler: mobile-manipulator cells are planned on one machine; drop --scheduler")
-        from . import mobile_cli
+        from .mobile import cli as mobile_cli
 
         return mobile_cli.plan(args, bar, write_outputs)
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
@@ -172,8 +180,13 @@ def cmd_plan(args, bar) -> int:
         # scheduler that does not answer into one CellError line (exit 2).
         if not args.scheduler_timeout > 0:
             raise CellError(f"--scheduler-timeout {args.scheduler_timeout}: must be a positive number of seconds")
-        from .distributed import DistributedVisibility, check_shardable, connect, parse_scheduler
-        from .visibility import visibility_method
+        from .visibility.distributed import (
+            DistributedVisibility,
+            check_shardable,
+            connect,
+            parse_scheduler,
+        )
+        from .visibility.method import visibility_method
 
         base = check_shardable(visibility_method(cell.planner.visibility))
         parse_scheduler(args.scheduler)          # a bad address or visibility before any cluster starts
@@ -204,7 +217,7 @@ def cmd_plan(args, bar) -> int:
 
 def cmd_evaluate(args, bar) -> int:
     if _mobile(args):
-        from . import mobile_cli
+        from .mobile import cli as mobile_cli
 
         return mobile_cli.evaluate(args, bar, write_outputs)
     cell = _cell(args)
@@ -221,7 +234,7 @@ def cmd_evaluate(args, bar) -> int:
 
 def cmd_info(args, bar) -> int:
     if _mobile(args):
-        from . import mobile_cli
+        from .mobile import cli as mobile_cli
 
         return mobile_cli.info(args, bar)
     cell = _cell(args)
@@ -316,7 +329,7 @@ def main(argv=None) -> int:
     finally:
         interrupts.uninstall()
         if write_outputs is not None and check_output_dir is not None:
-            from .export import write_outputs as unbound
+            from .io.export import write_outputs as unbound
             globals()["write_outputs"] = unbound   # no stale Interrupts for a later direct cmd_* call
 
 

@@ -20,10 +20,10 @@ from typing import Callable
 
 import numpy as np
 
+from .cell.workcell import AccessPlane, ImportanceParams, Workcell, WorkerZone
 from .errors import CellError
-from .grid import Grid
-from .occupancy import Occupancy
-from .workcell import AccessPlane, ImportanceParams, Workcell, WorkerZone
+from .geometry.grid import Grid
+from .geometry.occupancy import Occupancy
 
 
 @dataclass(frozen=True, eq=False)

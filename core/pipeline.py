@@ -2,7 +2,7 @@
 
 ``camplace plan|evaluate|info``, the Blender add-on (operators and ``--command camplace``) and
 the sample demos all go through these functions, so they share one cache (keyed by
-:func:`camplace.cache.geometry_key`), one memory-budget check (in :func:`camplace.planner.prepare`)
+:func:`camplace.io.cache.geometry_key`), one memory-budget check (in :func:`camplace.stages.prepare`)
 and one progress/cancel protocol:
 
 - ``progress(stage: str, done: int, total: int)`` is called from the computing thread as work
@@ -10,8 +10,8 @@ and one progress/cancel protocol:
   nothing is written or cached for an aborted run.
 - Bad input raises :class:`camplace.errors.CellError` with a one-line message.
 
-Plug-in points: ``optimizer`` (any :class:`camplace.planner.Optimizer`, or the name of a built-in
-one) and the visibility method (any :class:`camplace.visibility.VisibilityMethod`, or
+Plug-in points: ``optimizer`` (any :class:`camplace.stages.Optimizer`, or the name of a built-in
+one) and the visibility method (any :class:`camplace.visibility.method.VisibilityMethod`, or
 ``cell.planner.visibility``) — the sensor model.
 """
 
@@ -23,15 +23,24 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .budget import cell_counts, paper_seconds, peak_bytes, sight_line_seconds
-from .cache import CachedState, geometry_key
-from .export import importance_arrays, plan_document
+from .budget import paper_seconds, peak_bytes, sight_line_seconds
+from .cell.workcell import Workcell
+from .geometry.rays import fallback_warning
 from .importance import ImportanceMap, support_radius
-from .planner import (Optimizer, Plan, Prepared, candidate_positions, evaluate, importance_for, optimizer_named, plan,
-                      prepare)
-from .rays import fallback_warning
-from .visibility import VisibilityMethod, visibility_method
-from .workcell import Workcell
+from .io.cache import CachedState, geometry_key
+from .io.export import importance_arrays, plan_document
+from .selection.base import Optimizer, Plan
+from .selection.registry import optimizer_named
+from .stages import (
+    Prepared,
+    candidate_positions,
+    cell_counts,
+    evaluate,
+    importance_for,
+    plan,
+    prepare,
+)
+from .visibility.method import VisibilityMethod, visibility_method
 
 
 def notices() -> list:
@@ -57,8 +66,8 @@ class PlanRun:
 
 def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bool = True, registry=None,
                  method: VisibilityMethod | None = None) -> Prepared:
-    """:func:`camplace.planner.prepare` through ``cache`` (a :class:`~camplace.cache.DiskCache`,
-    :class:`~camplace.cache.MemoryCache` or None).
+    """:func:`camplace.stages.prepare` through ``cache`` (a :class:`~camplace.io.cache.DiskCache`,
+    :class:`~camplace.io.cache.MemoryCache` or None).
 
     A hit whose support is too narrow for the importance thresholds still reuses the occupancy;
     whatever was computed anew (support, sight-line table) is stored back.
@@ -102,7 +111,7 @@ def plan_cell(cell: Workcell, optimizer: str | Optimizer = "paper-greedy", cache
 
 
 def cached_importance(prepared: Prepared, cache=None, registry=None) -> ImportanceMap:
-    """:func:`camplace.planner.importance_for` through the disk cache: a re-plan that changes
+    """:func:`camplace.stages.importance_for` through the disk cache: a re-plan that changes
     only the camera count (or the optimizer) reuses the importance map of the same geometry
     and importance settings instead of computing eqs. 1–5 again (0.6 s on the UR3 cell).
     Only the built-in classification functions are cached (a caller's own registry is not
@@ -180,7 +189,7 @@ def no_camera_reasons(run: PlanRun, labels: dict | None = None) -> list:
 
 
 def plan_files(run: PlanRun) -> dict:
-    """{file name: content} of a plan's output set, for :func:`camplace.export.write_outputs`."""
+    """{file name: content} of a plan's output set, for :func:`camplace.io.export.write_outputs`."""
     return {"plan.json": plan_document(run.cell, run.plan),
             "importance.npz": importance_arrays(run.cell, run.prepared.occupancy, run.importance)}
 

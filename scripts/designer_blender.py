@@ -99,7 +99,7 @@ def scene_state():
     out["active_jobs"] = sorted(getattr(_addon_module("compute"), "ACTIVE_JOBS", ()))
     with bpy.context.temp_override(window=win, area=area, region=region):
         out["plan_enabled"] = bool(bpy.ops.camplace.plan.poll())
-    results = _addon_module("results")
+    results = _addon_module("scene.results")
     out["stale"] = results.stale_reasons(scene, "plan") if results else None
     out["evaluation_stale"] = results.stale_reasons(scene, "evaluation") if results else None
     ui = next((r for r in area.regions if r.type == "UI"), None) if area else None

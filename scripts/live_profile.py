@@ -78,7 +78,7 @@ def main(argv):
             import cProfile
             import pstats
             scene.camplace.max_cameras += 1
-            extract = importlib.import_module(f"{pkg}.camplace_addon.extract")
+            extract = importlib.import_module(f"{pkg}.camplace_addon.scene.extract")
             pr = cProfile.Profile()
             pr.enable()
             run = compute.plan(extract.extract_workcell(bpy.context), scene.camplace.optimizer)
@@ -92,7 +92,7 @@ def main(argv):
         if live is not None:
             scene.camplace.live_coverage = True
             from mathutils import Euler
-            cams = importlib.import_module(f"{pkg}.camplace_addon.results").result_cameras(scene)
+            cams = importlib.import_module(f"{pkg}.camplace_addon.scene.results").result_cameras(scene)
             bpy.context.view_layer.update()
             live.update(scene)   # the plan's own poses (traced once for each position)
             for k in range(10):

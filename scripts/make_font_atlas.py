@@ -1,7 +1,7 @@
 """Write camplace_addon/font_atlas.npz: DejaVu Sans (regular and bold) rasterised at a few pixel sizes.
 
 The presentation images get their title, figures and legend drawn into the rendered PNG with numpy
-(camplace_addon/present.py): Blender 4.2/4.3 cannot draw text into an image (``blf.bind_imbuf`` came
+(camplace_addon/render/present.py): Blender 4.2/4.3 cannot draw text into an image (``blf.bind_imbuf`` came
 later, and crashes the bpy 5.0.1 module), and the compositor has no text node.  This development
 tool rasterises the glyphs once with Pillow and matplotlib's copy of DejaVu Sans (free licence,
 https://dejavu-fonts.github.io/License.html):  ``.venv/bin/python scripts/make_font_atlas.py``.

@@ -64,7 +64,7 @@ def start_importance():
 
 @guarded
 def wait_importance():
-    if addon("voxels").importance_object() is None:
+    if addon("scene.voxels").importance_object() is None:
         if time.monotonic() - state["started"] > TIMEOUT_S:
             raise RuntimeError("no importance object after %.0f s" % TIMEOUT_S)
         return 0.2
@@ -75,7 +75,7 @@ def wait_importance():
 
 @guarded
 def set_view():
-    voxels = addon("voxels")
+    voxels = addon("scene.voxels")
     scene = bpy.context.scene
     frame = (scene.frame_start + scene.frame_end) // 2
     scene.frame_set(frame)

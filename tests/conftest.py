@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from camplace.grid import Grid
-from camplace.workcell import HazardBody, MountVolume, PlannerSettings, TriMesh, Workcell
+from camplace.geometry.grid import Grid
+from camplace.cell.workcell import HazardBody, MountVolume, PlannerSettings, TriMesh, Workcell
 
 DATA = Path(__file__).parent / "data"
 

@@ -19,7 +19,7 @@ import pytest
 
 from camplace.cli import main
 from camplace.errors import CellError
-from camplace.robot import parse_urdf_xml, secure_xml_parser
+from camplace.cell.robot import parse_urdf_xml, secure_xml_parser
 
 DATA = Path(__file__).parent / "data"
 CELL = DATA / "arm2_cell.toml"
@@ -312,7 +312,7 @@ def test_yourdfpy_gets_the_hardened_tree(monkeypatch):
     """load_urdf parses once with the hardened parser and never calls URDF.load (default parser)."""
     import yourdfpy
 
-    from camplace.robot import load_urdf
+    from camplace.cell.robot import load_urdf
 
     def forbidden(*a, **k):
         raise AssertionError("yourdfpy.URDF.load re-parses with lxml defaults")
@@ -324,7 +324,7 @@ def test_yourdfpy_gets_the_hardened_tree(monkeypatch):
 
 def test_parse_cell_reads_no_mesh_and_runs_no_fk(tmp_path):
     """parse_cell validates values only: a cell whose URDF is missing still parses."""
-    from camplace.cellfile import CellSpec, build_workcell, parse_cell
+    from camplace.cell.cellfile import CellSpec, build_workcell, parse_cell
 
     cell = tmp_path / "cell.toml"
     cell.write_text(CELL.read_text().replace('urdf = "arm2.urdf"', 'urdf = "elsewhere.urdf"'))
@@ -339,9 +339,9 @@ def test_parse_cell_reads_no_mesh_and_runs_no_fk(tmp_path):
 def test_budget_counts_match_the_planner_and_allocate_nothing():
     """budget.candidate_count equals what candidate_positions lays out; the checks are arithmetic."""
     from camplace import budget
-    from camplace.cellfile import load_cell
-    from camplace.planner import candidate_positions
-    from camplace.workcell import MountVolume
+    from camplace.cell.cellfile import load_cell
+    from camplace.stages import candidate_positions
+    from camplace.cell.workcell import MountVolume
 
     cell = load_cell(CELL)
     assert budget.candidate_count(cell.mount_volumes) == len(candidate_positions(cell)[0]) == 22

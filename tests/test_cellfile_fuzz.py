@@ -19,9 +19,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 
-from camplace.cellfile import CellSpec, build_workcell, parse_cell, parse_cell_data
+from camplace.cell.cellfile import CellSpec, build_workcell, parse_cell, parse_cell_data
 from camplace.errors import CellError
-from camplace.workcell import Workcell
+from camplace.cell.workcell import Workcell
 
 # Hypothesis' caches go to the temp folder, not a .hypothesis/ in the shared working tree
 # (the example database is off anyway: database=None below).

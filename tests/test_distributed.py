@@ -1,4 +1,4 @@
-"""Scale-out on Dask distributed (core/distributed.py): the same plan as one machine.
+"""Scale-out on Dask distributed (core/visibility/distributed.py): the same plan as one machine.
 
 One LocalCluster of 2 worker processes (one thread each) serves the module; the cell is the
 small arm2 cell (22 candidates, 12 steps), so every check runs in seconds.
@@ -17,16 +17,16 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from camplace import pipeline                                        # noqa: E402
-from camplace.cache import DiskCache                                 # noqa: E402
-from camplace.cellfile import load_cell                              # noqa: E402
+from camplace.io.cache import DiskCache                                 # noqa: E402
+from camplace.cell.cellfile import load_cell                              # noqa: E402
 from camplace.cli import main                                        # noqa: E402
-from camplace.distributed import (DistributedVisibility, _geometry_builds, connect, default_blocks,  # noqa: E402
+from camplace.visibility.distributed import (DistributedVisibility, _geometry_builds, connect, default_blocks,  # noqa: E402
                                   local_cluster, parse_scheduler, shard_layout)
 from camplace.errors import Cancelled, CellError                     # noqa: E402
-from camplace.camera import look_at_all                              # noqa: E402
-from camplace.orientations import orientation_sets                   # noqa: E402
-from camplace.sight_lines import occlusion_table                     # noqa: E402
-from camplace.visibility import visibility_method                    # noqa: E402
+from camplace.cell.camera import look_at_all                              # noqa: E402
+from camplace.selection.orientations import orientation_sets                   # noqa: E402
+from camplace.visibility.sight_lines import occlusion_table                     # noqa: E402
+from camplace.visibility.method import visibility_method                    # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 ARM2 = DATA / "arm2_cell.toml"
@@ -279,7 +279,7 @@ def test_cli_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
 @pytest.mark.parametrize("extra, message", [(["--visibility", "paper", "--scheduler", "local:2"], "use embree or voxel"),
                                             (["--scheduler", "local:none"], "local:N needs a number")])
 def test_cli_refuses_before_a_cluster_starts(tmp_path, capsys, monkeypatch, extra, message):
-    import camplace.distributed as dist
+    import camplace.visibility.distributed as dist
 
     def no_cluster(*a, **k):
         raise AssertionError("a cluster was started for a run that is refused")
@@ -293,8 +293,8 @@ def test_cli_refuses_before_a_cluster_starts(tmp_path, capsys, monkeypatch, extr
 
 def test_core_imports_without_dask_and_names_the_fix(tmp_path):
     code = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
-            "import camplace.pipeline, camplace.cli, camplace.distributed\n"
-            "from camplace.distributed import connect\n"
+            "import camplace.pipeline, camplace.cli, camplace.visibility.distributed\n"
+            "from camplace.visibility.distributed import connect\n"
             "from camplace.errors import CellError\n"
             "try:\n"
             "    connect('local:2').__enter__()\n"

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import camplace.cache as cache_mod
-import camplace.export as export
+import camplace.io.cache as cache_mod
+import camplace.io.export as export
 from conftest import arm2_variant
 
 from camplace.cli import main
@@ -139,7 +139,7 @@ HARNESS = textwrap.dedent(r"""
     patched = []
 
     def patch():
-        import camplace.cache as cache, camplace.export as export, camplace.pipeline as pipeline
+        import camplace.io.cache as cache, camplace.io.export as export, camplace.pipeline as pipeline
         if MOMENT == "planning":
             real = pipeline.plan
             def plan(*a, **k):
@@ -554,7 +554,7 @@ def test_cache_cap_evicts_least_recently_used_and_cache_commands(cold, tmp_path,
 
 
 def test_far_inf_is_written_as_strict_json(tmp_path):
-    from camplace.cellfile import load_cell
+    from camplace.cell.cellfile import load_cell
     from camplace.pipeline import plan_cell
 
     cell = load_cell(CELL, {"threads": 1})

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from camplace.grid import Grid
+from camplace.geometry.grid import Grid
 from camplace.importance import (access_weight, builtin_registry, compute_importance, position_classification,
                              register, ClassificationFunction, velocity_classification)
-from camplace.occupancy import compute_occupancy
-from camplace.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
+from camplace.geometry.occupancy import compute_occupancy
+from camplace.cell.workcell import AccessPlane, ClassificationTerm, ImportanceParams, WorkerZone
 
 from conftest import box_body, box_mesh, make_cell
 
@@ -120,7 +120,7 @@ def test_closed_mesh_fills_its_interior():
 
 
 def test_solid_face_on_a_voxel_boundary_marks_only_its_own_side():
-    from camplace.occupancy import static_occupancy
+    from camplace.geometry.occupancy import static_occupancy
 
     grid = Grid.from_bounds((0, 0, 0), (1, 1, 1), 0.1)
     below = box_mesh("floor", (0, 0, -0.5), (1, 1, 0.0))          # top face is the grid's floor
@@ -150,7 +150,7 @@ ORIGIN = (-0.2, 0.1, 0.3)
 
 def _random_fields(seed, steps=3, density=0.06):
     """Random occupancy (T, 9, 8, 7) and velocities on the occupied voxels only (zero elsewhere, as
-    :class:`camplace.occupancy.Occupancy` has them); a few occupied voxels stand still."""
+    :class:`camplace.geometry.occupancy.Occupancy` has them); a few occupied voxels stand still."""
     rng = np.random.default_rng(seed)
     occ = rng.random((steps,) + SHAPE) < density
     vel = np.where(occ[..., None], rng.uniform(-1.5, 1.5, occ.shape + (3,)), 0.0)
@@ -217,7 +217,7 @@ def test_eq1_eq2_brute_force_with_thresholds_off_the_lattice():
 
 
 def test_eq5_matches_brute_force_with_weights_planes_and_zones():
-    from camplace.occupancy import Occupancy
+    from camplace.geometry.occupancy import Occupancy
 
     occ, vel = _random_fields(3, steps=4)
     grid, centres = _centres()

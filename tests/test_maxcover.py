@@ -1,4 +1,4 @@
-"""The max-coverage algorithms (core/maxcover.py) against brute force on small instances."""
+"""The max-coverage algorithms (core/selection/maxcover.py) against brute force on small instances."""
 
 import itertools
 import subprocess
@@ -8,9 +8,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from camplace import maxcover as mc
+from camplace.selection import maxcover as mc
 from camplace.errors import CellError
-from camplace.selection import CandidatePoses, CoverageMatrix
+from camplace.selection.matrix import CandidatePoses, CoverageMatrix
 
 TOL = 1e-9
 BOUND_TOL = 1e-6          # solver bounds carry a small slack
@@ -237,9 +237,9 @@ def test_imports_without_highspy():
                 return None
         sys.meta_path.insert(0, Block())
         import numpy as np
-        import camplace, camplace.selection, camplace.maxcover as mc
+        import camplace, camplace.selection.matrix, camplace.selection.maxcover as mc
         from camplace.errors import CellError
-        from camplace.selection import CandidatePoses, CoverageMatrix
+        from camplace.selection.matrix import CandidatePoses, CoverageMatrix
         seen = np.eye(3, dtype=bool)
         m = CoverageMatrix(CandidatePoses(np.arange(3), (0, 1, 2), ("t",) * 3), seen,
                            np.ones(3), 3.0, np.arange(3))

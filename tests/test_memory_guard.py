@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 from camplace import budget
-from camplace.cellfile import load_cell
+from camplace.cell.cellfile import load_cell
+from camplace.stages import cell_counts
 from camplace.errors import CellError
 
 DATA = Path(__file__).parent / "data"
@@ -83,7 +84,7 @@ def test_occupancy_stage_refused_before_sampling(tmp_path, sphere_tool):
                                     'position = [0.4, 0.0, -0.05]\n': tool,
                                     "step = 0.5": "step = 3.0",
                                     "[planner]": "[planner]\nmemory_limit_gb = 0.22"})
-    counts = budget.cell_counts(load_cell(cell))
+    counts = cell_counts(load_cell(cell))
     stages = budget.plan_memory(counts)
     assert stages["cell"] < 0.22e9 < stages["occupancy"]
     out = tmp_path / "out"
@@ -95,7 +96,7 @@ def test_occupancy_stage_refused_before_sampling(tmp_path, sphere_tool):
 
 
 def test_check_stage_message_and_limit():
-    counts = budget.cell_counts(load_cell(ARM2))
+    counts = cell_counts(load_cell(ARM2))
     need = budget.plan_memory(counts)
     assert budget.check_stage("importance", counts, 8.0) == need["importance"]
     with pytest.raises(CellError, match=r"^selection stage: estimated peak memory .* above the memory limit of 0.01 GB"):
@@ -103,7 +104,7 @@ def test_check_stage_message_and_limit():
 
 
 def test_estimate_monotone_in_steps_and_candidates():
-    counts = dataclasses.replace(budget.cell_counts(load_cell(ARM2)), pairs=7000, union=1000, max_step_pairs=700)
+    counts = dataclasses.replace(cell_counts(load_cell(ARM2)), pairs=7000, union=1000, max_step_pairs=700)
     base = budget.plan_memory(counts)
     assert set(base) == {"cell", "occupancy", "support", "sight_lines", "importance", "selection"}
     for change in ({"steps": counts.steps * 2}, {"steps": counts.steps * 10}, {"candidates": counts.candidates * 2},

@@ -13,9 +13,9 @@ import pytest
 
 from conftest import arm2_variant
 
-from camplace import cellfile
-from camplace.cache import DiskCache
-from camplace.cellfile import load_cell
+from camplace.cell import cellfile
+from camplace.io.cache import DiskCache
+from camplace.cell.cellfile import load_cell
 from camplace.errors import CellError
 
 

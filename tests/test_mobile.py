@@ -13,17 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from camplace.danger import DangerParams, check_danger, danger_field, thin_points
+from camplace.mobile.danger import DangerParams, check_danger, danger_field, thin_points
 from camplace.errors import CellError
-from camplace.human_visibility import (
+from camplace.mobile.human_visibility import (
     box_bins,
     bundle_directions,
     direction_bins,
     pose_sets,
     set_summary,
 )
-from camplace.mobile_cell import parse_mobile_cell, parse_mobile_data
-from camplace.sensor_search import (
+from camplace.mobile.cell import parse_mobile_cell, parse_mobile_data
+from camplace.mobile.search import (
     SearchInput,
     best_partial,
     check_weights,
@@ -96,15 +96,15 @@ def test_bundle_bins_round_trip_and_box_bins_cover_the_box():
 # ----------------------------------------------------------------------------- the tiny cell
 @pytest.fixture(scope="module")
 def tiny():
-    from camplace.mobile_plan import prepare_world
+    from camplace.mobile.pipeline import prepare_world
 
     spec = parse_mobile_cell(TINY)
     return spec, prepare_world(spec)
 
 
 def _sensor_scenes(world, sensors):
-    from camplace.mobile_plan import with_candidates
-    from camplace.mounted import Candidates
+    from camplace.mobile.pipeline import with_candidates
+    from camplace.mobile.mounts import Candidates
 
     k = len(sensors)
     cand = Candidates(np.asarray([s[0] for s in sensors]), np.asarray([s[1] for s in sensors], float),
@@ -159,8 +159,8 @@ def test_one_and_two_sensors_cell_sets(tiny):
 
 
 def test_a_sensor_on_a_link_moves_with_it():
-    from camplace.mobile import link_poses, load_robot, robot_states
-    from camplace.mounted import sensor_pose
+    from camplace.mobile.robot import link_poses, load_robot, robot_states
+    from camplace.mobile.mounts import sensor_pose
 
     spec = parse_mobile_cell(TINY)
     model = load_robot(spec.mobile, spec.base_dir)
@@ -255,7 +255,7 @@ def test_a_hidden_human_gives_no_full_visibility():
 
 
 def test_a_wall_that_hides_the_human_gives_no_full_visibility(tmp_path):
-    from camplace.mobile_plan import plan_mobile
+    from camplace.mobile.pipeline import plan_mobile
 
     data = tomllib.loads(TINY.read_text())
     data["static"] = [{"name": "wall", "min": [0.9, -1.0, 0.0], "max": [1.0, 1.0, 1.0]}]   # hides the legs
@@ -274,8 +274,8 @@ def _refusal(edit):
     edit(data)
     with pytest.raises(CellError) as err:
         spec = parse_mobile_data(data, TINY)
-        from camplace.mobile import load_robot
-        from camplace.mounted import candidates
+        from camplace.mobile.robot import load_robot
+        from camplace.mobile.mounts import candidates
 
         candidates(load_robot(spec.mobile, spec.base_dir), spec.sensors.mount)
     message = str(err.value)
@@ -347,10 +347,10 @@ def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
 
 
 def test_danger_field_as_a_classification_function():
-    from camplace.danger import classification_function
-    from camplace.grid import Grid
+    from camplace.mobile.danger import classification_function
+    from camplace.geometry.grid import Grid
     from camplace.importance import ClassificationInput, builtin_registry, register
-    from camplace.occupancy import Occupancy
+    from camplace.geometry.occupancy import Occupancy
 
     grid = Grid.from_bounds((0.0, 0.0, 0.0), (1.0, 1.0, 0.2), 0.1)          # 10 x 10 x 2 voxels
     occupied = np.zeros((1,) + grid.shape, bool)
@@ -375,7 +375,7 @@ def test_danger_field_as_a_classification_function():
 
 def test_a_cancelled_plan_raises_and_writes_nothing(tmp_path):
     from camplace.errors import Cancelled
-    from camplace.mobile_plan import plan_mobile
+    from camplace.mobile.pipeline import plan_mobile
 
     stages = []
 

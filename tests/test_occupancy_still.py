@@ -1,13 +1,13 @@
-"""A hazard body that never moves is counted once for all steps (core.occupancy); the result
+"""A hazard body that never moves is counted once for all steps (core.geometry.occupancy); the result
 must be what the per-step path gives: the same voxels at every step and zero velocity."""
 
 import numpy as np
 
 from conftest import box_body, make_cell
 
-from camplace import occupancy as occ_mod
-from camplace.grid import Grid
-from camplace.occupancy import compute_occupancy, hazard_material_points
+from camplace.geometry import occupancy as occ_mod
+from camplace.geometry.grid import Grid
+from camplace.geometry.occupancy import compute_occupancy, hazard_material_points
 
 
 def test_still_body_counts_the_same_voxels_at_every_step(monkeypatch):

@@ -1,4 +1,4 @@
-"""The optimizers of camplace.optimizers on the small arm2 cell: plans, bounds, plan.json, CLI."""
+"""The optimizers of camplace.selection.optimizers on the small arm2 cell: plans, bounds, plan.json, CLI."""
 
 import json
 from pathlib import Path
@@ -6,14 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from camplace import maxcover
-from camplace.cellfile import load_cell
+from camplace.selection import maxcover
+from camplace.cell.cellfile import load_cell
 from camplace.cli import main
-from camplace.optimizers import (Anneal, Exact, LazyGreedy, LocalSearch, OrientationGreedy, PaperGreedy,
+from camplace.selection.optimizers import (Anneal, Exact, LazyGreedy, LocalSearch, OrientationGreedy, PaperGreedy,
                                  coverage_matrix, lazy_greedy_poses, pruned_candidates)
-from camplace.orientations import all_candidate_poses
+from camplace.selection.orientations import all_candidate_poses
 from camplace.pipeline import plan_cell, plan_files
-from camplace.planner import GreedyOptimizer, builtin_optimizers, plan
+from camplace.selection.registry import builtin_optimizers
+from camplace.stages import plan
 
 CELL = Path(__file__).parent / "data" / "arm2_cell.toml"
 ROWS = 160                   # a small pruned matrix: the exact solver proves optimality in seconds
@@ -134,12 +135,12 @@ def test_exact_beats_all_on_one_matrix(runs):
 def test_paper_greedy_unchanged_but_new_fields(runs):
     cell = runs["paper-greedy"].cell
     prepared = runs["paper-greedy"].prepared
-    old = plan(prepared, optimizer=GreedyOptimizer())
+    old = plan(prepared, optimizer=PaperGreedy(bound=False))
     new = runs["paper-greedy"].plan
     assert [c.candidate for c in old.cameras] == [c.candidate for c in new.cameras]
     assert [c.pose for c in old.cameras] == [c.pose for c in new.cameras]
     assert old.coverage == new.coverage and old.stop_reason == new.stop_reason
-    from camplace.export import plan_document
+    from camplace.io.export import plan_document
     a, b = plan_document(cell, old), plan_document(cell, new)
     for d in (a, b):
         d.pop("timings_s")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from camplace.cellfile import load_cell
-from camplace.planner import candidate_positions, importance_for, plan, prepare
+from camplace.cell.cellfile import load_cell
+from camplace.stages import candidate_positions, importance_for, plan, prepare
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_scenes" / "panda_cell"
 sys.path.insert(0, str(SCENE))

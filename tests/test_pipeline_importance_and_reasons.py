@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 
 from camplace import pipeline
-from camplace.cellfile import load_cell
-from camplace.workcell import MountVolume
+from camplace.cell.cellfile import load_cell
+from camplace.cell.workcell import MountVolume
 
 CELL = Path(__file__).parent / "data" / "arm2_cell.toml"
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from trimesh.transformations import quaternion_from_matrix, quaternion_matrix
 
-from camplace.camera import matrix_to_quaternion, quaternion_to_matrix
+from camplace.cell.camera import matrix_to_quaternion, quaternion_to_matrix
 
 
 def _rotations():

@@ -17,8 +17,8 @@ import trimesh
 
 from conftest import box_body, make_cell
 
-from camplace.obstacles import MeshObstacles
-from camplace.rays import RayEngine, embree_available, occluded
+from camplace.visibility.obstacles import MeshObstacles
+from camplace.geometry.rays import RayEngine, embree_available, occluded
 
 DATA = Path(__file__).parent / "data"
 CAMPLACE = [sys.executable, "-m", "camplace"]
@@ -88,7 +88,7 @@ def test_kept_hazard_scenes_are_bounded():
 @pytest.mark.skipif(not embree_available(), reason="embreex is not installed")
 def test_many_scenes_in_one_process_do_not_crash():
     code = ("import numpy as np, trimesh\n"
-            "from camplace.rays import RayEngine, occluded\n"
+            "from camplace.geometry.rays import RayEngine, occluded\n"
             "box = trimesh.creation.box()\n"
             "engine = RayEngine()\n"
             "scenes = [engine.scene([(box.vertices, box.faces)]) for _ in range(1500)]\n"

@@ -1,8 +1,8 @@
 """The shared-sight-line orientation scorer against the per-step reference, on the arm2 cell.
 
-:func:`camplace.sight_lines.score_orientations_shared` (one pass over the steps per position,
+:func:`camplace.visibility.sight_lines.score_orientations_shared` (one pass over the steps per position,
 then a frustum test per orientation) must give the scores of
-:func:`camplace.sight_lines.score_orientations` (one frustum test and one pass per orientation)
+:func:`camplace.visibility.sight_lines.score_orientations` (one frustum test and one pass per orientation)
 for every orientation, for the centre test (``embree``) and the cube test (``voxel``), with
 devalued (partly zero) weights, and with poses that are None.
 """
@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from camplace.camera import look_at, look_at_all
-from camplace.cellfile import load_cell
-from camplace.coverage import importance_centre
-from camplace.orientations import OrientationSpec, cluster_centres, orientation_sets
+from camplace.cell.camera import look_at, look_at_all
+from camplace.cell.cellfile import load_cell
+from camplace.selection.coverage import importance_centre
+from camplace.selection.orientations import OrientationSpec, cluster_centres, orientation_sets
 from camplace.pipeline import plan_cell
-from camplace.sight_lines import frustum_planes, score_orientations, score_orientations_shared
+from camplace.visibility.sight_lines import frustum_planes, score_orientations, score_orientations_shared
 
 CELL = Path(__file__).parent / "data" / "arm2_cell.toml"
 
@@ -70,7 +70,7 @@ def test_shared_scores_refuse_poses_off_their_position(run):
 
 def test_frustum_planes_match_frustum_test():
     """A point is inside all six planes exactly when camera.frustum_test says it is in view."""
-    from camplace.camera import CameraModel, frustum_test
+    from camplace.cell.camera import CameraModel, frustum_test
 
     model = CameraModel("test", 87.0, 58.0, 848, 480, 0.2, 3.0)
     rng = np.random.default_rng(1)

@@ -1,8 +1,8 @@
 """The sight-line table skips the lines that cannot reach the hazard; the answer must not change.
 
-:func:`camplace.sight_lines.occlusion_table` casts a line against a step's hazard only where
+:func:`camplace.visibility.sight_lines.occlusion_table` casts a line against a step's hazard only where
 the line's brick may meet one of the spheres bounding that hazard
-(:func:`~camplace.sight_lines.reachable_bricks`), merges hazard bodies that never move into
+(:func:`~camplace.visibility.sight_lines.reachable_bricks`), merges hazard bodies that never move into
 the static scene and merges coincident vertices. Each of these is checked here against a
 brute force that casts every line against every triangle.
 """
@@ -13,13 +13,13 @@ import trimesh
 
 from conftest import box_body, make_cell
 
-from camplace import sight_lines
-from camplace.cellfile import load_cell
-from camplace.grid import Grid
-from camplace.obstacles import MeshObstacles, VoxelObstacles, _compact, _halves
-from camplace.planner import prepare
-from camplace.rays import RayEngine, occluded
-from camplace.workcell import MountVolume, TriMesh
+from camplace.visibility import sight_lines
+from camplace.cell.cellfile import load_cell
+from camplace.geometry.grid import Grid
+from camplace.visibility.obstacles import MeshObstacles, VoxelObstacles, _compact, _halves
+from camplace.stages import prepare
+from camplace.geometry.rays import RayEngine, occluded
+from camplace.cell.workcell import MountVolume, TriMesh
 
 
 
@@ -240,7 +240,7 @@ def test_parallel_step_scoring_is_bit_identical(data_dir):
     prepared = prepare(cell)
     rng = np.random.default_rng(0)
     weights = rng.uniform(0, 1, prepared.support.pairs) * (rng.uniform(size=prepared.support.pairs) > 0.3)
-    from camplace.camera import look_at_all
+    from camplace.cell.camera import look_at_all
 
     poses = look_at_all(prepared.candidates, cell.grid.centers_of(prepared.support.union).mean(axis=0))
     one = sight_lines.score_orientations(cell, prepared.support, prepared.table, [poses], weights, 0.0, threads=1)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from camplace.cellfile import load_cell
+from camplace.cell.cellfile import load_cell
 from camplace.pipeline import plan_cell
 
 ROOT = Path(__file__).resolve().parents[1]

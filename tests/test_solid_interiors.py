@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from camplace.cellfile import load_cell
-from camplace.grid import Grid
-from camplace.occupancy import hazard_material_points, interior_lattice, solid_parts, static_occupancy
-from camplace.planner import importance_for, prepare
-from camplace.workcell import HazardBody, TriMesh
+from camplace.cell.cellfile import load_cell
+from camplace.geometry.grid import Grid
+from camplace.geometry.occupancy import hazard_material_points, interior_lattice, solid_parts, static_occupancy
+from camplace.stages import importance_for, prepare
+from camplace.cell.workcell import HazardBody, TriMesh
 
 SCENES = Path(__file__).resolve().parents[1] / "sample_scenes"
 COARSE_CELLS = [SCENES / "ur3_cell" / "cell_coarse.toml", SCENES / "panda_cell" / "cell_coarse.toml"]

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from camplace.cellfile import load_cell
-from camplace.planner import candidate_positions, importance_for, plan, prepare
+from camplace.cell.cellfile import load_cell
+from camplace.stages import candidate_positions, importance_for, plan, prepare
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_scenes" / "ur3_cell"
 sys.path.insert(0, str(SCENE))
@@ -89,7 +89,7 @@ def test_importance_is_highest_next_to_the_arm(coarse):
 
 
 def test_importance_centre_lies_over_the_table_inside_the_swept_volume(coarse):
-    from camplace.coverage import importance_centre
+    from camplace.selection.coverage import importance_centre
 
     cell, prepared, imp = coarse
     weights = prepared.support.gather(imp.importance).astype(np.float64)
@@ -128,7 +128,7 @@ def test_first_camera_sits_in_the_front_bar_looking_down_at_the_arm(coarse, plan
     forward = np.asarray(first.pose.forward)
     assert forward[2] < -0.5 and forward[1] > 0               # down and into the cell
     # It looks at the importance centre of gravity of the whole map.
-    from camplace.coverage import importance_centre
+    from camplace.selection.coverage import importance_centre
     centre = importance_centre(cell.grid, prepared.support, prepared.support.gather(imp.importance).astype(np.float64))
     aim = centre - np.asarray(first.pose.position)
     np.testing.assert_allclose(forward, aim / np.linalg.norm(aim), atol=1e-9)

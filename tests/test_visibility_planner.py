@@ -5,12 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from camplace.camera import CameraModel, camera_model, look_at, in_frustum, pose_from_quaternion
-from camplace.coverage import relative_coverage
-from camplace.grid import Grid
-from camplace.planner import evaluate, importance_for, plan, prepare
-from camplace.paper_visibility import paper_visible_voxels
-from camplace.workcell import MountVolume
+from camplace.cell.camera import CameraModel, camera_model, look_at, in_frustum, pose_from_quaternion
+from camplace.selection.coverage import relative_coverage
+from camplace.geometry.grid import Grid
+from camplace.stages import evaluate, importance_for, plan, prepare
+from camplace.visibility.paper import paper_visible_voxels
+from camplace.cell.workcell import MountVolume
 
 from conftest import box_body, box_mesh, make_cell
 
@@ -169,7 +169,7 @@ def test_relative_coverage_is_eq7():
 
 
 def test_voxel_boundary_mesh_counts_exposed_faces():
-    from camplace.obstacles import voxel_boundary_mesh
+    from camplace.visibility.obstacles import voxel_boundary_mesh
 
     grid = Grid.from_bounds((0, 0, 0), (0.4, 0.4, 0.4), 0.1)
     mask = np.zeros(grid.shape, bool)
@@ -223,7 +223,7 @@ def _random_poses(rng, n, lo=(-1.5, -1.5, 0.3), hi=(1.5, 1.5, 2.0)):
 
 
 def test_coverage_of_random_sets_is_monotone_and_at_most_one(data_dir):
-    from camplace.cellfile import load_cell
+    from camplace.cell.cellfile import load_cell
     from camplace.pipeline import evaluate_cell, prepare_cell
 
     cell = load_cell(data_dir / "arm2_cell.toml", {"threads": 1})
@@ -320,7 +320,7 @@ def test_embree_matches_brute_force_sight_lines_and_frustum():
 def _brute_paper(grid, blocked, model, pose, step=2e-4):
     """Walk every pixel ray in steps of ``step`` of depth: voxels it is in at a depth in [near, far]
     before it first enters an obstacle voxel (the camera's own voxel excepted)."""
-    from camplace.camera import pixel_ray_directions
+    from camplace.cell.camera import pixel_ray_directions
 
     dirs = pixel_ray_directions(model, pose)                    # unit depth per unit s
     origin = np.asarray(pose.position)

@@ -8,9 +8,9 @@ retreat (0.08 m above the end); the tool points straight down (world -Z) at ever
 
 The IK and its helpers are the UR3 cell's (``sample_scenes/ur3_cell/make_waypoints.py``:
 ``Chain``, ``solve_ik``, ``axis_error_deg``, ``base_transform``, ``box_distance``,
-``candidate_count``, ``write_block``), the URDF comes through ``camplace.robot`` (``resolve_uri``,
+``candidate_count``, ``write_block``), the URDF comes through ``camplace.cell.robot`` (``resolve_uri``,
 ``load_urdf``) and the swept volume is taken from the hazards CamPlace itself builds
-(``camplace.cellfile.load_cell`` on a copy of ``cell.toml`` sampled every 0.05 s).
+(``camplace.cell.cellfile.load_cell`` on a copy of ``cell.toml`` sampled every 0.05 s).
 
 Running this script solves the waypoints, checks them (tip error < 1 mm, axis error < 1 deg,
 URDF limits, joint steps, clearances to the fixtures and mount volumes, the [grid] rule of both
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from camplace.robot import load_urdf, resolve_uri
+from camplace.cell.robot import load_urdf, resolve_uri
 
 CELL_DIR = Path(__file__).resolve().parent
 CELL_FILES = (CELL_DIR / "cell.toml", CELL_DIR / "cell_coarse.toml")
@@ -172,7 +172,7 @@ def waypoint_block(qs) -> str:
 
 def swept_hazards(cell_path: Path, step: float = 0.05):
     """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s."""
-    from camplace.cellfile import load_cell
+    from camplace.cell.cellfile import load_cell
 
     text = re.sub(r"(?m)^step = [0-9.]+", f"step = {step}", cell_path.read_text())
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,7 +27,7 @@ run with ``count = k`` (the test suite uses 10 per camera count, the demo 30).
 
     from baseline import intuitive_placements
     for placement in intuitive_placements(cell, n_cameras=2, count=30):
-        placement.poses     # tuple of core.camera.CameraPose
+        placement.poses     # tuple of core.cell.camera.CameraPose
         placement.volumes   # ("left", "right")
         placement.targets   # aim points (m, world)
 
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from camplace.camera import look_at
+from camplace.cell.camera import look_at
 
 #: Default seed of the demo and the tests.
 SEED = 2023
@@ -107,10 +107,10 @@ def intuitive_placements(cell, n_cameras: int, count: int = 30, seed: int = SEED
 def evaluate_baseline(prepared, importance, counts=(1, 2, 3), samples: int = 30, seed: int = SEED, progress=None) -> dict:
     """Coverage c_rel (fraction) of every placement: ``{n: (placements, coverages)}``.
 
-    Each placement is scored with :func:`core.planner.evaluate` and the prepared cell's
+    Each placement is scored with :func:`core.stages.evaluate` and the prepared cell's
     visibility method (for ``embree`` the sight lines of the new positions are traced afresh).
     """
-    from camplace.planner import evaluate
+    from camplace.stages import evaluate
 
     out = {}
     total, done = len(counts) * samples, 0
@@ -129,7 +129,7 @@ def evaluate_baseline(prepared, importance, counts=(1, 2, 3), samples: int = 30,
 
 
 def main(argv=None) -> int:
-    from camplace.cellfile import load_cell
+    from camplace.cell.cellfile import load_cell
 
     ap = argparse.ArgumentParser(description="Print the seeded intuitive placements of the UR3 cell.")
     ap.add_argument("--cell", type=Path, default=Path(__file__).with_name("cell.toml"))

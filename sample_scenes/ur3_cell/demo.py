@@ -5,7 +5,7 @@
 1. Plans one to three cameras for ``cell.toml`` in one greedy run (``max_cameras = 3``,
    ``target_coverage = 1.0`` so it never stops early): camera k of the three-camera plan is
    the k-camera plan, as in the paper.
-2. Writes ``plan.json`` and ``importance.npz`` through :mod:`core.export`.
+2. Writes ``plan.json`` and ``importance.npz`` through :mod:`core.io.export`.
 3. Scores the engineers' baseline (``baseline.py``: 30 seeded intuitive placements each of
    1, 2 and 3 cameras) with the same (embree) visibility.
 4. Unless ``--skip-paper``: scores the planner's three cameras with the paper's per-pixel
@@ -32,11 +32,11 @@ ROOT = HERE.parents[1]
 import numpy as np  # noqa: E402
 
 import baseline as bl  # noqa: E402
-from camplace.cache import DiskCache  # noqa: E402
-from camplace.cellfile import load_cell  # noqa: E402
-from camplace.export import plan_document, write_outputs  # noqa: E402
+from camplace.io.cache import DiskCache  # noqa: E402
+from camplace.cell.cellfile import load_cell  # noqa: E402
+from camplace.io.export import plan_document, write_outputs  # noqa: E402
 from camplace.pipeline import evaluate_cell, plan_cell, plan_files  # noqa: E402
-from camplace.planner import evaluate  # noqa: E402
+from camplace.stages import evaluate  # noqa: E402
 from camplace.progress import TerminalBar  # noqa: E402
 
 CELL = HERE / "cell.toml"

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from camplace.robot import link_meshes, resolve_uri
-from camplace.robot import load_urdf as camplace_load_urdf
-from camplace.transforms import rpy_matrix
+from camplace.cell.robot import link_meshes, resolve_uri
+from camplace.cell.robot import load_urdf as camplace_load_urdf
+from camplace.geometry.transforms import rpy_matrix
 
 CELL_DIR = Path(__file__).resolve().parent
 CELL_FILES = (CELL_DIR / "cell.toml", CELL_DIR / "cell_coarse.toml")

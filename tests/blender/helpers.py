@@ -31,7 +31,7 @@ def addon_module() -> str:
 
 def installed(module: str):
     """A module of the installed extension, e.g. ``installed("core.pipeline")`` or
-    ``installed("camplace_addon.ops")``: the very objects the registered add-on uses (needs the
+    ``installed("camplace_addon.ui.ops")``: the very objects the registered add-on uses (needs the
     ``installed_extension`` fixture)."""
     return importlib.import_module(f"{addon_module()}.{module}")
 
@@ -43,7 +43,9 @@ class Installed:
         self._package = package
 
     def __getattr__(self, name: str):
-        return installed(f"{self._package}.{name}")
+        module = installed(f"{self._package}.{name}")
+        # a subpackage (core.io, core.cell, ...) gives the same accessor one level down
+        return Installed(f"{self._package}.{name}") if hasattr(module, "__path__") else module
 
 
 def blender_ext_cli() -> Path:

@@ -24,7 +24,7 @@ from .helpers import Installed
 
 REPO = Path(__file__).resolve().parents[2]
 CELL = REPO / "tests" / "data" / "arm2_cell.toml"
-A = Installed("camplace_addon")   # A.cli, A.compute, A.extract, A.scene_build, ...
+A = Installed("camplace_addon")   # A.cli, A.compute, A.scene.extract, A.scene.build, ...
 C = Installed("core")             # C.pipeline, C.cellfile, C.errors, ...
 
 
@@ -51,7 +51,7 @@ def core_plan(tmp_path_factory, installed_extension):
 
 
 def _results():
-    coll = bpy.data.collections.get(A.scene_build.RESULTS)
+    coll = bpy.data.collections.get(A.scene.build.RESULTS)
     return [] if coll is None else sorted((o for o in coll.objects if o.type == "CAMERA"), key=lambda o: o.name)
 
 
@@ -67,15 +67,15 @@ def _roles(scene):
 
 
 def core_cell_planner():
-    return C.cellfile.load_cell(CELL).planner
+    return C.cell.cellfile.load_cell(CELL).planner
 
 
 def test_the_add_on_is_the_installed_extension(addon):
     """Relative imports resolve inside the extension package; the source tree is not importable."""
-    assert A.ops.__name__ == f"{addon}.camplace_addon.ops"
+    assert A.ui.ops.__name__ == f"{addon}.camplace_addon.ui.ops"
     assert A.compute.pipeline is C.pipeline
     assert C.pipeline.__file__.startswith(str(Path(bpy.utils.user_resource("EXTENSIONS"))))
-    assert bpy.types.CAMPLACE_OT_plan.__module__ == f"{addon}.camplace_addon.ops"
+    assert bpy.types.CAMPLACE_OT_plan.__module__ == f"{addon}.camplace_addon.ui.ops"
     assert importlib.util.find_spec("core") is None
     assert importlib.util.find_spec("camplace_addon") is None
     source = "\n".join(p.read_text() for p in (REPO / "camplace_addon").glob("*.py"))
@@ -103,8 +103,8 @@ def test_import_cell_creates_objects(arm2):
     assert s.max_cameras == 3 and s.target_coverage == pytest.approx(0.999)
     assert s.memory_limit_gb == pytest.approx(core_cell_planner().memory_limit_gb) and s.threads == 0
     # The keyframed rigid transforms reproduce the core's hazard vertices at every step.
-    core_cell = C.cellfile.load_cell(CELL)
-    cell = A.extract.extract_workcell(bpy.context)
+    core_cell = C.cell.cellfile.load_cell(CELL)
+    cell = A.scene.extract.extract_workcell(bpy.context)
     assert arm2.frame_current == 1
     assert cell.grid == core_cell.grid
     np.testing.assert_allclose(cell.times, core_cell.times, atol=1e-12)
@@ -118,7 +118,7 @@ def test_import_cell_creates_objects(arm2):
 
 def test_extraction_restores_frame(arm2):
     arm2.frame_set(5)
-    A.extract.extract_workcell(bpy.context)
+    A.scene.extract.extract_workcell(bpy.context)
     assert arm2.frame_current == 5
 
 
@@ -141,7 +141,7 @@ def test_plan_keeps_the_users_render_settings_and_the_model_fov(arm2):
     s = arm2.camplace
     assert s.result_kind == "plan" and len(s.results) == len(cams)
     assert s.coverage >= 0.999 and s.results[-1].coverage == pytest.approx(s.coverage)
-    model = A.extract.camera_model_from(s)
+    model = A.scene.extract.camera_model_from(s)
     assert (model.hfov_deg, model.vfov_deg, model.width, model.height) == (87.0, 58.0, 640, 480)   # D435 depth
     # An image with the model's aspect tan(h/2) : tan(v/2) (the D435's 640 × 480 pixels are not
     # square): a scene of the test's own, the user's is not touched.
@@ -165,14 +165,14 @@ def test_replan_replaces_only_camplace_objects(arm2):
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     first = [o.name for o in _results()]
     user = bpy.data.objects.new("My Marker", None)
-    bpy.data.collections[A.scene_build.RESULTS].objects.link(user)
+    bpy.data.collections[A.scene.build.RESULTS].objects.link(user)
     arm2.camplace.max_cameras = 1
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     names = [o.name for o in _results()]
-    assert "My Marker" in bpy.data.collections[A.scene_build.RESULTS].objects
+    assert "My Marker" in bpy.data.collections[A.scene.build.RESULTS].objects
     assert names == first[:1]
     assert A.compute.CACHE.hits >= 1   # the second plan reused the session's prepared state
-    assert isinstance(A.compute.CACHE, C.cache.MemoryCache)
+    assert isinstance(A.compute.CACHE, C.io.cache.MemoryCache)
 
 
 def test_blender_plan_matches_core_cli(arm2, core_plan, tmp_path):
@@ -230,25 +230,25 @@ def test_evaluate_a_subset_keeps_the_plan_list(arm2):
 
 def test_stale_marks_name_what_changed(arm2):
     assert bpy.ops.camplace.plan() == {"FINISHED"}
-    assert A.results.stale_reasons(arm2) == []
+    assert A.scene.results.stale_reasons(arm2) == []
     cams = _results()
     cams[0].location.x += 0.3
     bpy.context.view_layer.update()
-    assert A.results.stale_reasons(arm2) == [f"camera {cams[0].name!r} moved"]
+    assert A.scene.results.stale_reasons(arm2) == [f"camera {cams[0].name!r} moved"]
     cams[0].location.x -= 0.3
     bpy.context.view_layer.update()
-    assert A.results.stale_reasons(arm2) == []
+    assert A.scene.results.stale_reasons(arm2) == []
     mount = next(o for o in arm2.objects if o.camplace.role == "MOUNT_VOLUME")
     name = mount.name
     bpy.data.objects.remove(mount)
-    assert A.results.stale_reasons(arm2) == [f"mount volume {name!r} deleted"]
+    assert A.scene.results.stale_reasons(arm2) == [f"mount volume {name!r} deleted"]
     arm2.camplace.voxel_size = 0.05
-    assert A.results.stale_reasons(arm2)[-1] == "settings or frame range changed"
+    assert A.scene.results.stale_reasons(arm2)[-1] == "settings or frame range changed"
     gone = cams[1].name
     bpy.data.objects.remove(cams[1])
-    assert f"camera {gone!r} deleted" in A.results.stale_reasons(arm2)
+    assert f"camera {gone!r} deleted" in A.scene.results.stale_reasons(arm2)
     arm2.frame_set(7)   # the hazards move with the frame: that changes nothing
-    assert len(A.results.stale_reasons(arm2)) == 3
+    assert len(A.scene.results.stale_reasons(arm2)) == 3
 
 
 @pytest.mark.parametrize("role", ["HAZARD", "MOUNT_VOLUME"])
@@ -262,7 +262,7 @@ def test_bad_input_reported_scene_unchanged(arm2, role):
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value)
     assert _snapshot() == before and arm2.frame_current == 4
-    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene.build.RESULTS) is None
 
 
 def test_further_classification_functions_round_trip(tmp_path):
@@ -272,14 +272,14 @@ def test_further_classification_functions_round_trip(tmp_path):
     assert bpy.ops.camplace.import_cell(filepath=str(cell_file)) == {"FINISHED"}
     s = bpy.context.scene.camplace
     assert [(f.name, f.weight) for f in s.functions] == [("impact_energy", 0.5)]
-    assert A.extract.extract_workcell(bpy.context).importance == C.cellfile.load_cell(cell_file).importance
+    assert A.scene.extract.extract_workcell(bpy.context).importance == C.cell.cellfile.load_cell(cell_file).importance
     s.functions[0].params = "{not json"
     with pytest.raises(C.errors.CellError, match="not a JSON object"):
-        A.extract.extract_workcell(bpy.context)
+        A.scene.extract.extract_workcell(bpy.context)
     s.functions[0].params = "{}"
     s.functions[0].name = "heat"
     with pytest.raises(C.errors.CellError, match="'heat' is not registered"):
-        A.extract.extract_workcell(bpy.context)
+        A.scene.extract.extract_workcell(bpy.context)
     assert bpy.ops.camplace.function_remove(index=0) == {"FINISHED"}
     assert bpy.ops.camplace.function_add() == {"FINISHED"} and len(s.functions) == 1
 
@@ -292,7 +292,7 @@ def test_memory_limit_refuses_with_the_estimate(arm2):
         bpy.ops.camplace.plan()
     assert "Traceback" not in str(info.value)
     assert _snapshot() == before
-    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene.build.RESULTS) is None
 
 
 # --------------------------------------------------------------------------------------------
@@ -389,7 +389,7 @@ def test_flat_mount_volume_is_refused_in_one_line(arm2):
     with pytest.raises(RuntimeError, match=rf"mount volume {mount.name!r} is flat: it has no extent along Z") as info:
         bpy.ops.camplace.plan()
     assert len(str(info.value).strip().splitlines()) == 1
-    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene.build.RESULTS) is None
 
 
 def test_cli_plan_without_camera_keeps_the_earlier_result(planned, tmp_path, capsys):
@@ -435,7 +435,7 @@ def test_cli_import_cell_then_plan_and_evaluate(tmp_path):
 
 
 def test_threaded_job_progress_and_cancel(arm2):
-    cell = A.extract.extract_workcell(bpy.context)
+    cell = A.scene.extract.extract_workcell(bpy.context)
     job = A.compute.Job(functools.partial(A.compute.plan, cell, "paper-greedy")).start().join(300)
     assert job.done and job.error is None and job.fraction > 0
     assert isinstance(job.result, C.pipeline.PlanRun) and len(job.result.plan.cameras) >= 1
@@ -455,7 +455,7 @@ def test_operators_bind_their_work_on_the_main_thread(arm2, op):
     cls = getattr(bpy.types, f"CAMPLACE_OT_{op}")
     assert {"REGISTER", "UNDO"} <= set(cls.bl_options)    # one undo step when it changes the scene
     fn = cls.bind(None, bpy.context)                      # no operator state is needed (or captured)
-    assert isinstance(fn, functools.partial) and fn.func.__module__ in (A.compute.__name__, A.ops.__name__)
+    assert isinstance(fn, functools.partial) and fn.func.__module__ in (A.compute.__name__, A.ui.ops.__name__)
     assert not any(isinstance(v, bpy.types.bpy_struct) for v in fn.args + tuple(fn.keywords.values()))
     job = A.compute.Job(fn).start().join(300)
     assert job.error is None, job.error
@@ -517,7 +517,7 @@ def test_old_files_with_the_custom_property_role_are_migrated(arm2, tmp_path):
     assert scene.objects["Cube"]["camplace_role"] == "hazzard" and scene.objects["Cube"].camplace.role == "NONE"
     with pytest.raises(RuntimeError, match="'Cube': custom property camplace_role = 'hazzard' is not a CamPlace role"):
         bpy.ops.camplace.plan()
-    assert bpy.data.collections.get(A.scene_build.RESULTS) is None
+    assert bpy.data.collections.get(A.scene.build.RESULTS) is None
 
 
 def test_hand_built_scene_plans():
@@ -532,9 +532,9 @@ def test_hand_built_scene_plans():
         cube.location = (x, 0.0, 0.5)
         cube.keyframe_insert("location", frame=f)
     scene.frame_set(1)
-    ws = A.scene_build.box_object(scene, "Workspace", "WORKSPACE", (-1.2, -1.2, 0.0), (1.2, 1.2, 1.2))
-    A.scene_build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -2.0, 1.5), (0.5, -1.8, 1.6))
-    cell = A.extract.extract_workcell(bpy.context)
+    ws = A.scene.build.box_object(scene, "Workspace", "WORKSPACE", (-1.2, -1.2, 0.0), (1.2, 1.2, 1.2))
+    A.scene.build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -2.0, 1.5), (0.5, -1.8, 1.6))
+    cell = A.scene.extract.extract_workcell(bpy.context)
     assert cell.steps == 4 and cell.period == pytest.approx(8 / 24) and ws.name == "CamPlace Workspace"
     np.testing.assert_allclose(cell.hazards[0].vertices[:, :, 0].mean(axis=1), [-0.5, 0.0, 0.5, 0.0], atol=1e-6)
     assert bpy.ops.camplace.plan() == {"FINISHED"}
@@ -550,11 +550,11 @@ def test_topology_change_is_a_clear_error():
     mod.keyframe_insert("levels", frame=1)
     mod.levels = 1
     mod.keyframe_insert("levels", frame=100)
-    A.scene_build.box_object(scene, "Workspace", "WORKSPACE", (-2, -2, -2), (2, 2, 2))
-    A.scene_build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -3.0, 1.5), (0.5, -2.8, 1.6))
+    A.scene.build.box_object(scene, "Workspace", "WORKSPACE", (-2, -2, -2), (2, 2, 2))
+    A.scene.build.box_object(scene, "Mount", "MOUNT_VOLUME", (-0.5, -3.0, 1.5), (0.5, -2.8, 1.6))
     scene.camplace.steps = 4
     with pytest.raises(C.errors.CellError, match="topology changes"):
-        A.extract.extract_workcell(bpy.context)
+        A.scene.extract.extract_workcell(bpy.context)
     assert scene.frame_current == 1
 
 
@@ -562,7 +562,7 @@ def test_active_robot_with_a_plain_active_object():
     """The Robot panel draws with an ordinary object active (seen failing in Blender 4.3's GUI)."""
     bpy.ops.mesh.primitive_cube_add()
     assert bpy.context.active_object.get("camplace_robot") is None
-    assert A.robot.active_root(bpy.context) is None
+    assert A.scene.robot.active_root(bpy.context) is None
 
 
 def test_panel_icons_exist():
@@ -605,9 +605,9 @@ def _green_red(px):
 
 def _step_coverage(scene, cams):
     """(seen, unseen) counts of the voxels with importance > 0 at the current frame's step."""
-    poses, names = A.ops.camera_poses(cams)
-    step = A.render._step_of_frame(scene)
-    _, seen = A.compute.coverage_voxels(A.extract.extract_workcell(bpy.context), poses, names, step)
+    poses, names = A.ui.ops.camera_poses(cams)
+    step = A.render.operators._step_of_frame(scene)
+    _, seen = A.compute.coverage_voxels(A.scene.extract.extract_workcell(bpy.context), poses, names, step)
     return int(seen.sum()), int((~seen).sum())
 
 
@@ -676,7 +676,7 @@ def test_import_urdf_waypoints_animation_and_plan():
     assert bpy.ops.camplace.add_workspace() == {"FINISHED"}
     scene.cursor.location = (0.0, -1.2, 1.2)
     assert bpy.ops.camplace.add_mount_volume() == {"FINISHED"}
-    cell = A.extract.extract_workcell(bpy.context)
+    cell = A.scene.extract.extract_workcell(bpy.context)
     assert sorted(h.name for h in cell.hazards) == ["arm2 arm", "arm2 base", "arm2 post"]
     A.compute.clear_cache()
     assert bpy.ops.camplace.plan() == {"FINISHED"}

@@ -38,7 +38,7 @@ def arm2():
 
 
 def _cams(scene):
-    return A.results.result_cameras(scene)
+    return A.scene.results.result_cameras(scene)
 
 
 def test_replan_points_the_scene_camera_and_selection_at_the_new_cameras(arm2):
@@ -118,11 +118,11 @@ def test_one_run_at_a_time(arm2):
 
 def test_compute_importance_traces_no_sight_lines(arm2, monkeypatch):
     traced = []
-    method = C.visibility.visibility_method("embree")
+    method = C.visibility.method.visibility_method("embree")
     monkeypatch.setattr(type(method), "trace", lambda *a, **k: traced.append(1))
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     assert traced == []
-    imp = A.compute.importance(A.extract.extract_workcell(bpy.context))
+    imp = A.compute.importance(A.scene.extract.extract_workcell(bpy.context))
     assert imp.importance.shape[0] == 12 and float(imp.importance.max()) > 0
 
 
@@ -150,10 +150,10 @@ def test_import_cell_removes_only_the_untouched_factory_cube():
 
 
 def test_robot_panel_knows_the_robot_import_cell_made(arm2):
-    robots = A.robot.cell_robots(arm2)
+    robots = A.scene.robot.cell_robots(arm2)
     assert list(robots) == ["arm2"]
     assert sorted(o["camplace_name"] for o in robots["arm2"]) == ["arm", "base", "gripper", "post"]
-    assert A.robot.active_root(bpy.context) is None   # not a posable URDF root: the panel says so
+    assert A.scene.robot.active_root(bpy.context) is None   # not a posable URDF root: the panel says so
 
 
 def test_preferences_put_search_paths_in_front(tmp_path, monkeypatch):
@@ -161,17 +161,17 @@ def test_preferences_put_search_paths_in_front(tmp_path, monkeypatch):
     (share / "my_robot").mkdir(parents=True)
     site = tmp_path / "site-packages"
     (site / "cmeel.prefix" / "share" / "example-robot-data").mkdir(parents=True)
-    prefs = A.props.addon_preferences()
+    prefs = A.ui.props.addon_preferences()
     assert prefs is not None
     original = os.environ.get("ROS_PACKAGE_PATH")
     try:
         prefs.robot_paths = os.pathsep.join([str(share), str(site)])
         parts = os.environ["ROS_PACKAGE_PATH"].split(os.pathsep)
         assert parts[0] == str(share) and str(site / "cmeel.prefix" / "share") in parts
-        assert str(site / "cmeel.prefix" / "share") in A.props.example_robot_data([str(site)])
+        assert str(site / "cmeel.prefix" / "share") in A.ui.props.example_robot_data([str(site)])
         # a URDF's package://my_robot/... mesh now resolves through the preference
         (share / "my_robot" / "m.stl").write_text("solid x\nendsolid x\n")
-        assert C.robot.resolve_uri("package://my_robot/m.stl", tmp_path / "elsewhere") == share / "my_robot" / "m.stl"
+        assert C.cell.robot.resolve_uri("package://my_robot/m.stl", tmp_path / "elsewhere") == share / "my_robot" / "m.stl"
     finally:
         prefs.robot_paths = ""
     assert os.environ.get("ROS_PACKAGE_PATH") == original or str(share) not in os.environ.get("ROS_PACKAGE_PATH", "")
@@ -179,9 +179,9 @@ def test_preferences_put_search_paths_in_front(tmp_path, monkeypatch):
 
 @pytest.mark.skipif(not hasattr(bpy.types, "FileHandler"), reason="FileHandler needs Blender 4.1")
 def test_cell_and_urdf_files_can_be_dropped_on_the_viewport():
-    handlers = {cls.bl_import_operator: cls.bl_file_extensions for cls in A.ops.FILE_HANDLERS}
+    handlers = {cls.bl_import_operator: cls.bl_file_extensions for cls in A.ui.ops.FILE_HANDLERS}
     assert handlers == {"camplace.import_cell": ".toml", "camplace.import_urdf": ".urdf"}
-    for cls in A.ops.FILE_HANDLERS:
+    for cls in A.ui.ops.FILE_HANDLERS:
         assert getattr(bpy.types, cls.__name__) is cls   # registered
     # a drop gives the file: the operator runs without its file browser
     assert bpy.ops.camplace.import_cell("INVOKE_DEFAULT", filepath=str(CELL)) == {"FINISHED"}
@@ -234,7 +234,7 @@ def test_every_panel_draws_and_property_labels_are_short(arm2):
     bpy.context.view_layer.update()
     A.compute.ACTIVE_JOBS["Plan Cameras"] = A.compute.Job(lambda progress: None)
     try:
-        logs = {cls.__name__: _draw(cls, bpy.context) for cls in A.panels.CLASSES}
+        logs = {cls.__name__: _draw(cls, bpy.context) for cls in A.ui.panels.CLASSES}
     finally:
         A.compute.ACTIVE_JOBS.clear()
     props = [text for log in logs.values() for kind, text in log if kind == "prop"]

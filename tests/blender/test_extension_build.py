@@ -90,7 +90,7 @@ def test_exclude_patterns_leave_out_caches_and_hidden_files():
     spec.loader.exec_module(ext)
     patterns = tomllib.loads((REPO / "blender_manifest.toml").read_text())["build"]["paths_exclude_pattern"]
     match = ext.PathPatternMatch(patterns)
-    kept = ["__init__.py", "LICENSE", "core/", "core/sight_lines.py", "camplace_addon/", "camplace_addon/live.py",
+    kept = ["__init__.py", "LICENSE", "core/", "core/visibility/sight_lines.py", "camplace_addon/", "camplace_addon/live.py",
             "camplace_addon/font_atlas.npz"]
     dropped = ["core/__pycache__/", "core/__pycache__/sight_lines.cpython-311.pyc", "camplace_addon/__pycache__/",
                "camplace_addon/x.pyc", "core/.hidden", "tests/", "README.md", "benchmarks/", ".git/", "dist/"]

@@ -53,7 +53,7 @@ def _settle(scene):
 
 
 def _cams(scene):
-    return A.results.result_cameras(scene)
+    return A.scene.results.result_cameras(scene)
 
 
 def _turn(obj, degrees_z=70.0, dx=0.1):
@@ -68,8 +68,8 @@ def _core_evaluation(scene):
     """The core's evaluation of the result cameras' current poses on a freshly extracted cell,
     without any cache (nothing shared with the live state)."""
     cams = _cams(scene)
-    poses, names = A.ops.camera_poses(cams)
-    cell = A.extract.extract_workcell(bpy.context)
+    poses, names = A.ui.ops.camera_poses(cams)
+    cell = A.scene.extract.extract_workcell(bpy.context)
     return C.pipeline.evaluate_cell(cell, poses, names, cache=None)
 
 
@@ -85,7 +85,7 @@ def test_a_move_gives_the_cores_evaluation_of_the_new_poses(planned):
     state = A.live.STATE
     core = _core_evaluation(scene).plan
     assert abs(state.coverage - before) > 1e-3, "the move should change the coverage"
-    assert state.coverage == pytest.approx(core.coverage, abs=1e-9)
+    assert state.coverage == pytest.approx(core.selection.coverage, abs=1e-9)
     assert [n for n, _, _ in state.cameras] == [c.name for c in core.cameras]
     for (_, gain, cumulative), c in zip(state.cameras, core.cameras):
         assert gain == pytest.approx(c.gain, abs=1e-9)
@@ -174,7 +174,7 @@ def test_live_updates_write_nothing_into_the_file(planned):
 def test_a_changed_cell_asks_for_a_re_plan(planned):
     scene = planned
     state = A.live.STATE
-    mount = next(o for o in scene.objects if A.extract.role(o) == "MOUNT_VOLUME")
+    mount = next(o for o in scene.objects if A.scene.extract.role(o) == "MOUNT_VOLUME")
     mount.location.z += 0.2
     assert not _settle(scene)
     assert "re-plan" in state.message and state.seen is None

@@ -28,23 +28,23 @@ def addon(installed_extension):
 @pytest.fixture
 def arm2():
     A.compute.clear_cache()
-    A.extract._RIGID.clear()
+    A.scene.extract._RIGID.clear()
     assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
     return bpy.context.scene
 
 
 def _extract():
-    return A.extract.extract_workcell(bpy.context)
+    return A.scene.extract.extract_workcell(bpy.context)
 
 
 def _hazard(scene):
-    return A.extract.hazard_objects(scene)[0]
+    return A.scene.extract.hazard_objects(scene)[0]
 
 
 def test_rigid_hazards_give_the_per_frame_meshes_exactly(arm2, monkeypatch):
-    assert all(A.extract.is_rigid(o) for o in A.extract.hazard_objects(arm2))
+    assert all(A.scene.extract.is_rigid(o) for o in A.scene.extract.hazard_objects(arm2))
     fast = _extract()
-    monkeypatch.setattr(A.extract, "is_rigid", lambda obj: False)   # every mesh read at every frame
+    monkeypatch.setattr(A.scene.extract, "is_rigid", lambda obj: False)   # every mesh read at every frame
     slow = _extract()
     assert [h.name for h in fast.hazards] == [h.name for h in slow.hazards]
     for a, b in zip(fast.hazards, slow.hazards):
@@ -78,7 +78,7 @@ def test_a_modifier_makes_a_hazard_read_per_frame(arm2):
     before = _extract().hazards[0].vertices
     mod = obj.modifiers.new("push", "DISPLACE")
     mod.strength = 0.05
-    assert not A.extract.is_rigid(obj)
+    assert not A.scene.extract.is_rigid(obj)
     after = _extract().hazards[0].vertices
     assert after.shape == before.shape and np.abs(after - before).max() > 0.01
 
@@ -86,7 +86,7 @@ def test_a_modifier_makes_a_hazard_read_per_frame(arm2):
 def _plan_of(scene):
     s = scene.camplace
     return [(r.camera, round(r.gain, 6), round(r.coverage, 6)) for r in s.results], \
-        [tuple(round(v, 6) for row in o.matrix_world for v in row) for o in A.results.result_cameras(scene)]
+        [tuple(round(v, 6) for row in o.matrix_world for v in row) for o in A.scene.results.result_cameras(scene)]
 
 
 @pytest.mark.parametrize("change", ["max_cameras", "w_d"])
@@ -114,6 +114,6 @@ def test_a_re_plan_reuses_the_state_and_gives_a_fresh_runs_plan(arm2, change, mo
     reused = _plan_of(arm2)
     assert set(A.compute.LAST_TIMINGS) >= {"extract", "prepare", "importance", "selection", "write"}
     A.compute.clear_cache()
-    A.extract._RIGID.clear()
+    A.scene.extract._RIGID.clear()
     assert bpy.ops.camplace.plan() == {"FINISHED"}
     assert _plan_of(arm2) == reused

@@ -49,14 +49,14 @@ def test_plan_from_blender_parents_sensors_to_their_links(tmp_path):
         fps = scene.render.fps / scene.render.fps_base
         for t, state in enumerate(doc["robot_states"]):
             scene.frame_set(int(scene.frame_start + round(state["time_s"] * fps)))
-            spec = C.mobile_cell.parse_mobile_cell(cell)
-            model = C.mobile.load_robot(spec.mobile, spec.base_dir)
+            spec = C.mobile.cell.parse_mobile_cell(cell)
+            model = C.mobile.robot.load_robot(spec.mobile, spec.base_dir)
             q = np.radians([state["joints_deg"]])
-            base = C.mobile.base_matrix([state["base"][0], state["base"][1], np.radians(state["base"][2])])
+            base = C.mobile.robot.base_matrix([state["base"][0], state["base"][1], np.radians(state["base"][2])])
             mount = np.eye(4)
-            mount[:3, :3] = C.camera.quaternion_to_matrix(s["mount"]["quaternion_wxyz"])
+            mount[:3, :3] = C.cell.camera.quaternion_to_matrix(s["mount"]["quaternion_wxyz"])
             mount[:3, 3] = s["mount"]["position"]
-            expected = base @ C.mobile.link_poses(model, q)[link][0] @ mount
+            expected = base @ C.mobile.robot.link_poses(model, q)[link][0] @ mount
             np.testing.assert_allclose(np.array(cam.matrix_world), expected, atol=1e-5)
             np.testing.assert_allclose(np.array(cam.matrix_basis.translation), s["mount"]["position"], atol=1e-6)
     # The mast turned and the platform drove: its world pose differs between the two frames.

@@ -29,8 +29,8 @@ def addon(installed_extension):
 
 
 def test_every_optimizer_is_offered_in_the_panel():
-    assert [item[0] for item in A.props.OPTIMIZERS] == [n for n in C.planner.builtin_optimizers()]
-    assert set(OPTIMIZERS) == {item[0] for item in A.props.OPTIMIZERS}
+    assert [item[0] for item in A.ui.props.OPTIMIZERS] == [n for n in C.selection.registry.builtin_optimizers()]
+    assert set(OPTIMIZERS) == {item[0] for item in A.ui.props.OPTIMIZERS}
 
 
 @pytest.mark.parametrize("name", OPTIMIZERS)

@@ -1,4 +1,4 @@
-"""Presentation images and animations (camplace_addon/render.py, present.py) on the arm2 cell.
+"""Presentation images and animations (camplace_addon/render/operators.py, present.py) on the arm2 cell.
 
 Renders are small (≤ 240 × 160) so the file runs in well under a minute.
 """
@@ -43,7 +43,7 @@ def planned(arm2):
 
 
 def _results():
-    coll = bpy.data.collections.get(A.scene_build.RESULTS)
+    coll = bpy.data.collections.get(A.scene.build.RESULTS)
     return [] if coll is None else sorted((o for o in coll.objects if o.type == "CAMERA"), key=lambda o: o.name)
 
 
@@ -86,9 +86,9 @@ def _render(path, view, **kw):
 
 
 def _step_coverage(scene, cams):
-    poses, names = A.ops.camera_poses(cams)
-    step = A.render._step_of_frame(scene)
-    _, seen = A.compute.coverage_voxels(A.extract.extract_workcell(bpy.context), poses, names, step)
+    poses, names = A.ui.ops.camera_poses(cams)
+    step = A.render.operators._step_of_frame(scene)
+    _, seen = A.compute.coverage_voxels(A.scene.extract.extract_workcell(bpy.context), poses, names, step)
     return int(seen.sum()), int((~seen).sum())
 
 
@@ -102,7 +102,7 @@ def test_render_after_plan_leaves_the_scene_as_it_was(planned, tmp_path, view):
     assert _render(out, view) == {"FINISHED"}
     size, px = _pixels(out)
     assert size == SIZE and float(px.std()) > 0.05
-    assert A.present.is_camplace_png(out)
+    assert A.render.present.is_camplace_png(out)
     if view == "coverage":
         # The plan sees every voxel that matters at this step: green voxels, none red.
         seen, unseen = _step_coverage(planned, _results())
@@ -137,7 +137,7 @@ def _robot_box(scene, cams, size):
     r = scene.render
     saved = (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y)
     r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y = *size, 100, 1.0, 1.0
-    cam = A.render.framing_camera(scene, *A.render._framing_bounds(scene, cams), size[0] / size[1])
+    cam = A.render.operators.framing_camera(scene, *A.render.operators._framing_bounds(scene, cams), size[0] / size[1])
     try:
         pts = []
         for obj in scene.objects:
@@ -196,7 +196,7 @@ def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
     assert len(cams) >= 2
     colours = {tuple(round(c, 3) for c in cam.color[:3]) for cam in cams}
     assert len(colours) == len(cams)
-    model = C.camera.camera_model("d435-depth")
+    model = C.cell.camera.camera_model("d435-depth")
     for i, cam in enumerate(cams):
         assert cam.show_name and cam.data.display_size < 0.5
         frustums = [o for o in cam.children if o.get("camplace_frustum")]
@@ -224,30 +224,30 @@ def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
 def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planned, tmp_path):
     blend = tmp_path / "cell.blend"
     assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
-    assert A.render.default_image_path("coverage") == str(tmp_path / "cell_coverage.png")
+    assert A.render.operators.default_image_path("coverage") == str(tmp_path / "cell_coverage.png")
     (tmp_path / "cell_coverage.png").write_bytes(b"taken")
-    assert A.render.default_image_path("coverage") == str(tmp_path / "cell_coverage_2.png")
-    op = A.render.CAMPLACE_OT_render
+    assert A.render.operators.default_image_path("coverage") == str(tmp_path / "cell_coverage_2.png")
+    op = A.render.operators.CAMPLACE_OT_render
     assert op.filename_ext == ".png" and op.check_extension
     size = blend.stat().st_size
     # Not an image: never written over, not even when replacing is allowed.
     with pytest.raises(RuntimeError, match="exists and is not an image; refusing to write over it"):
         _render(tmp_path / "cell_coverage.png", "coverage", replace=True)
     with pytest.raises(C.errors.CellError, match="is not an image"):
-        A.render.check_output(blend, replace=True)
+        A.render.operators.check_output(blend, replace=True)
     # The .blend's own name gets ".png" added (as the browser's check_extension does).
     assert _render(blend, "coverage") == {"FINISHED"}
     assert (tmp_path / "cell.blend.png").is_file()
     assert blend.stat().st_size == size and (tmp_path / "cell_coverage.png").read_bytes() == b"taken"
     # A PNG CamPlace did not make: only with the user's consent.
     foreign = tmp_path / "photo.png"
-    A.present.write_png(str(foreign), np.zeros((4, 4, 3)))
+    A.render.present.write_png(str(foreign), np.zeros((4, 4, 3)))
     foreign.write_bytes(foreign.read_bytes().replace(b"CamPlace", b"SomeTool"))
-    assert not A.present.is_camplace_png(foreign)
+    assert not A.render.present.is_camplace_png(foreign)
     with pytest.raises(RuntimeError, match="image CamPlace did not make"):
         _render(foreign, "coverage")
     assert _render(foreign, "coverage", replace=True) == {"FINISHED"}
-    assert A.present.is_camplace_png(foreign)
+    assert A.render.present.is_camplace_png(foreign)
     # CamPlace's own image is replaced without asking; a name without extension gets it.
     assert _render(foreign, "importance") == {"FINISHED"}
     assert _render(tmp_path / "pic", "coverage") == {"FINISHED"}
@@ -259,17 +259,17 @@ def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planne
 
 def test_choose_engine_without_egl():
     missing = "libcamplace-no-such-EGL.so.1"
-    assert not A.render.egl_available(missing)
-    engine, note = A.render.choose_engine("auto", background=True, platform="linux", library=missing)
+    assert not A.render.operators.egl_available(missing)
+    engine, note = A.render.operators.choose_engine("auto", background=True, platform="linux", library=missing)
     assert engine == "CYCLES" and "libegl1 libegl-mesa0" in note and "Cycles on the CPU" in note
     with pytest.raises(C.errors.CellError, match="--engine workbench: .*libegl1 libegl-mesa0.*--engine cycles"):
-        A.render.choose_engine("workbench", background=True, platform="linux", library=missing)
+        A.render.operators.choose_engine("workbench", background=True, platform="linux", library=missing)
     # With a window, or off Linux, Workbench has its context; Cycles is always possible.
-    assert A.render.choose_engine("auto", background=False, platform="linux", library=missing) == ("BLENDER_WORKBENCH", "")
-    assert A.render.choose_engine("auto", background=True, platform="win32", library=missing)[0] == "BLENDER_WORKBENCH"
-    assert A.render.choose_engine("cycles", library=missing) == ("CYCLES", "")
+    assert A.render.operators.choose_engine("auto", background=False, platform="linux", library=missing) == ("BLENDER_WORKBENCH", "")
+    assert A.render.operators.choose_engine("auto", background=True, platform="win32", library=missing)[0] == "BLENDER_WORKBENCH"
+    assert A.render.operators.choose_engine("cycles", library=missing) == ("CYCLES", "")
     with pytest.raises(C.errors.CellError, match="--engine 'eevee'"):
-        A.render.choose_engine("eevee")
+        A.render.operators.choose_engine("eevee")
 
 
 def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
@@ -278,7 +278,7 @@ def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
     planned.world = None
     out = tmp_path / "cycles.png"
     before = _scene_state(planned)
-    path, engine, note = A.render.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
+    path, engine, note = A.render.operators.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
     assert path == str(out)
     assert engine == "CYCLES" and note == ""
     green, red = _green_red(_pixels(out)[1])
@@ -307,7 +307,7 @@ def test_cli_render_image_animation_and_help(tmp_path, capsys):
     said = capsys.readouterr().out
     if bpy.app.build_options.codec_ffmpeg:
         assert movie.is_file() and movie.read_bytes()[4:8] == b"ftyp" and "mp4 written" in said
-        assert A.present.is_camplace_file(movie)   # so the same command may run again
+        assert A.render.present.is_camplace_file(movie)   # so the same command may run again
         assert A.cli.main(["render", "--animation", "--out", str(movie), "--resolution", "96x64"]) == 0
     else:
         frames = sorted((tmp_path / "cycle_frames").glob("frame_*.png"))
@@ -324,7 +324,7 @@ def test_cli_render_image_animation_and_help(tmp_path, capsys):
 # the overlay's drawing (numpy only)
 
 def test_text_and_png_marking(tmp_path):
-    P = A.present
+    P = A.render.present
     img = P.background(40, 200)
     plain = img.copy()
     end = P.draw_text(img, 4, 4, "Coverage 99.5 %", 15)

@@ -1,4 +1,4 @@
-"""The importance map in the viewport: one frame-driven object (camplace_addon/voxels.py), on arm2."""
+"""The importance map in the viewport: one frame-driven object (camplace_addon/scene/voxels.py), on arm2."""
 
 from __future__ import annotations
 
@@ -53,12 +53,12 @@ def test_one_object_for_the_cycle_follows_the_frame(arm2):
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     coll = bpy.data.collections["CamPlace Importance"]
     assert [o.name for o in coll.objects] == ["CamPlace Importance"]
-    obj = A.voxels.importance_object()
-    cell = A.extract.extract_workcell(bpy.context)
+    obj = A.scene.voxels.importance_object()
+    cell = A.scene.extract.extract_workcell(bpy.context)
     k = A.compute.importance(cell).importance
     assert len(obj.data.vertices) == int((k > 0).sum()) > 0
     assert len(obj.data.polygons) == 0   # points only: the cubes exist in the evaluated mesh
-    A.voxels.set_input(obj, "Top Share", 1.0)
+    A.scene.voxels.set_input(obj, "Top Share", 1.0)
     for frame in (1, 4, 12):
         arm2.frame_set(frame)
         centres, _ = _evaluated_cubes(obj)
@@ -71,13 +71,13 @@ def test_one_object_for_the_cycle_follows_the_frame(arm2):
 
 def test_top_share_keeps_the_most_important_and_colours_rise(arm2):
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
-    obj = A.voxels.importance_object()
+    obj = A.scene.voxels.importance_object()
     arm2.frame_set(4)
-    cell = A.extract.extract_workcell(bpy.context)
+    cell = A.scene.extract.extract_workcell(bpy.context)
     k = A.compute.importance(cell).importance.reshape(12, -1)
-    A.voxels.set_input(obj, "Top Share", 1.0)
+    A.scene.voxels.set_input(obj, "Top Share", 1.0)
     n_all = len(_evaluated_cubes(obj)[0])
-    A.voxels.set_input(obj, "Top Share", 0.1)
+    A.scene.voxels.set_input(obj, "Top Share", 0.1)
     centres, mats = _evaluated_cubes(obj)
     assert 0 < len(centres) < n_all
     # Exactly the voxels of step 3 among the 10 % most important voxel-steps of the cycle.
@@ -87,28 +87,28 @@ def test_top_share_keeps_the_most_important_and_colours_rise(arm2):
     want = flat[(t == 3) & (share_at_least <= 0.1 + 1e-6)]
     np.testing.assert_allclose(_sorted_rows(centres), _sorted_rows(cell.grid.centers_of(want)), atol=1e-4)
     # Colours: the most important cubes get the last bands; alpha rises with importance.
-    bands = A.voxels.band_colours()
+    bands = A.scene.voxels.band_colours()
     assert np.all(np.diff(bands[:, 3]) > 0)
-    names = {f"CamPlace Importance {i}/{A.voxels.BANDS}" for i in range(1, A.voxels.BANDS + 1)}
+    names = {f"CamPlace Importance {i}/{A.scene.voxels.BANDS}" for i in range(1, A.scene.voxels.BANDS + 1)}
     assert set(mats) <= names
-    top = bpy.data.materials[f"CamPlace Importance {A.voxels.BANDS}/{A.voxels.BANDS}"]
+    top = bpy.data.materials[f"CamPlace Importance {A.scene.voxels.BANDS}/{A.scene.voxels.BANDS}"]
     assert top.diffuse_color[3] == pytest.approx(bands[-1, 3], abs=1e-6)
 
 
 def test_slice_plane_hides_one_side(arm2):
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
-    obj = A.voxels.importance_object()
+    obj = A.scene.voxels.importance_object()
     arm2.frame_set(4)
-    A.voxels.set_input(obj, "Top Share", 1.0)
+    A.scene.voxels.set_input(obj, "Top Share", 1.0)
     full, _ = _evaluated_cubes(obj)
     z_mid = float(np.median(full[:, 2]))
-    A.voxels.set_input(obj, "Slice Point", (0.0, 0.0, z_mid))
-    A.voxels.set_input(obj, "Slice Normal", (0.0, 0.0, 1.0))
-    A.voxels.set_input(obj, "Slice", True)
+    A.scene.voxels.set_input(obj, "Slice Point", (0.0, 0.0, z_mid))
+    A.scene.voxels.set_input(obj, "Slice Normal", (0.0, 0.0, 1.0))
+    A.scene.voxels.set_input(obj, "Slice", True)
     cut, _ = _evaluated_cubes(obj)
     assert 0 < len(cut) < len(full)
     assert (cut[:, 2] <= z_mid + 1e-4).all()
-    assert len(cut) == len(A.voxels.shown_points(obj))
+    assert len(cut) == len(A.scene.voxels.shown_points(obj))
 
 
 def test_old_per_step_objects_are_replaced(arm2):
@@ -117,7 +117,7 @@ def test_old_per_step_objects_are_replaced(arm2):
     arm2.collection.children.link(coll)
     for t in range(3):
         obj = bpy.data.objects.new(f"CamPlace Importance {t:03d}", bpy.data.meshes.new(f"CamPlace Importance {t:03d}"))
-        A.props.set_role(obj, "IMPORTANCE")
+        A.ui.props.set_role(obj, "IMPORTANCE")
         coll.objects.link(obj)
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     assert [o.name for o in coll.objects] == ["CamPlace Importance"]
@@ -126,17 +126,17 @@ def test_old_per_step_objects_are_replaced(arm2):
 def test_compact_data(arm2, tmp_path):
     """20 bytes per voxel-step in the .blend: positions, step, shade, rank — no cube meshes."""
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
-    obj = A.voxels.importance_object()
+    obj = A.scene.voxels.importance_object()
     assert {a.name for a in obj.data.attributes} >= {"position", "step", "shade", "rank"}
     assert obj.data.attributes["step"].data_type == "INT"
     assert len(obj.data.edges) == 0 and len(obj.data.polygons) == 0
 
 
 def test_colour_scale():
-    shade = A.colours.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
+    shade = A.scene.colours.importance_shade(np.array([0.0, 0.5, 2.0, 8.0]), 8.0)
     np.testing.assert_allclose(shade, [0.0, 0.25, 0.5, 1.0])
-    rgba = A.colours.importance_colours(np.array([0.0, 1.0]))
-    np.testing.assert_allclose(rgba[0, :3], A.colours.IMPORTANCE_STOPS[0][1])
-    np.testing.assert_allclose(rgba[1, :3], A.colours.IMPORTANCE_STOPS[-1][1])
-    assert rgba[0, 3] == pytest.approx(A.colours.ALPHA_MIN) and rgba[1, 3] == pytest.approx(A.colours.ALPHA_MAX)
-    np.testing.assert_allclose(A.colours.top_share_rank(np.array([5.0, 1.0, 3.0, 5.0])), [0.5, 1.0, 0.75, 0.5])
+    rgba = A.scene.colours.importance_colours(np.array([0.0, 1.0]))
+    np.testing.assert_allclose(rgba[0, :3], A.scene.colours.IMPORTANCE_STOPS[0][1])
+    np.testing.assert_allclose(rgba[1, :3], A.scene.colours.IMPORTANCE_STOPS[-1][1])
+    assert rgba[0, 3] == pytest.approx(A.scene.colours.ALPHA_MIN) and rgba[1, 3] == pytest.approx(A.scene.colours.ALPHA_MAX)
+    np.testing.assert_allclose(A.scene.colours.top_share_rank(np.array([5.0, 1.0, 3.0, 5.0])), [0.5, 1.0, 0.75, 0.5])

@@ -1,0 +1,363 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Creating CamPlace objects: helper boxes/planes, an imported cell.toml, planned cameras.
+
+Every object created here has a role (``obj.camplace.role``) and a name starting with "CamPlace ",
+and is drawn as wire (helpers) so it is recognisable in the viewport.
+"""
+
+from __future__ import annotations
+
+import json
+
+import math
+
+import numpy as np
+
+import bpy
+from mathutils import Matrix, Quaternion, Vector
+
+from ...core.cell.camera import PRESETS
+from ...core.cell.cellfile import load_cell
+from ...core.errors import CellError
+from ...core.geometry.occupancy import rigid_fit
+from . import voxels
+from .colours import camera_colour
+from .extract import role as role_of
+from ..ui.props import set_role
+
+RESULTS = "CamPlace Results"
+CELL = "CamPlace Cell"
+RESULT_ROLE = "RESULT_CAMERA"
+
+
+def _collection(scene, name: str):
+    coll = bpy.data.collections.get(name)
+    if coll is None:
+        coll = bpy.data.collections.new(name)
+    if coll.name not in scene.collection.children:
+        scene.collection.children.link(coll)
+    return coll
+
+
+def _box_mesh(name: str):
+    """A cube of half-size 1 centred at the origin (object scale = half extents)."""
+    mesh = bpy.data.meshes.new(name)
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    f = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh.from_pydata(v, [], f)
+    mesh.update()
+    return mesh
+
+
+def box_object(scene, name: str, role: str, lo, hi, collection=None, display="WIRE"):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    obj = bpy.data.objects.new(f"CamPlace {name}", _box_mesh(f"CamPlace {name}"))
+    obj.location = tuple((lo + hi) / 2)
+    obj.scale = tuple(np.maximum((hi - lo) / 2, 1e-6))
+    set_role(obj, role)
+    obj["camplace_name"] = name
+    obj.display_type = display
+    obj.show_name = True   # helpers are labelled in the viewport ("CamPlace Mount front")
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+def plane_object(scene, name: str, point, normal, l_max=None, size=1.0, collection=None):
+    mesh = bpy.data.meshes.new(f"CamPlace {name}")
+    h = size / 2
+    mesh.from_pydata([(-h, -h, 0), (h, -h, 0), (h, h, 0), (-h, h, 0)], [], [(0, 1, 2, 3)])
+    mesh.update()
+    obj = bpy.data.objects.new(f"CamPlace {name}", mesh)
+    obj.location = tuple(point)
+    obj.rotation_mode = "QUATERNION"
+    obj.rotation_quaternion = Vector(normal).normalized().to_track_quat("Z", "Y")
+    set_role(obj, "ACCESS_PLANE")
+    obj["camplace_name"] = name
+    if l_max is not None:
+        obj.camplace.l_max = float(l_max)
+    obj.display_type = "WIRE"
+    obj.show_axis = True   # the +Z arrow is the normal
+    obj.show_name = True
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+def mesh_object(scene, name: str, role: str, vertices, faces, collection=None):
+    mesh = bpy.data.meshes.new(f"CamPlace {name}")
+    mesh.from_pydata([tuple(v) for v in np.asarray(vertices, float)], [], [tuple(int(i) for i in f) for f in faces])
+    mesh.update()
+    obj = bpy.data.objects.new(f"CamPlace {name}", mesh)
+    set_role(obj, role)
+    obj["camplace_name"] = name
+    (collection or scene.collection).objects.link(obj)
+    return obj
+
+
+# --------------------------------------------------------------------------------------------
+# import-cell
+
+def scene_timing(scene, steps: int, period: float, t0: float = 0.0):
+    """Frames 1..steps, one per sample step; frame rate so that frame k+1 is at t0 + k·period/steps."""
+    dt = period / steps
+    fps = max(1, int(round(1.0 / dt)))
+    scene.render.fps = fps
+    scene.render.fps_base = fps * dt
+    scene.frame_start = 1
+    scene.frame_end = steps
+    scene.camplace.time_offset = float(t0)
+
+
+def import_cell(context, path):
+    """Create the objects of a cell.toml in ``context.scene`` and copy its settings; returns the Workcell."""
+    cell = load_cell(path)
+    scene = context.scene
+    coll = _collection(scene, CELL)
+    # Check the hazards first: nothing is created when one of them cannot be keyframed rigidly.
+    motions = []
+    for body in cell.hazards:
+        v0 = body.vertices[0]
+        mats = []
+        for t in range(body.steps):
+            rot, trans = rigid_fit(v0, body.vertices[t])
+            err = float(np.abs(v0 @ rot.T + trans - body.vertices[t]).max())
+            if err > 1e-5:
+                raise CellError(f"hazard {body.name!r} is not rigid (deforms by {err:.2g} m at step {t}); import-cell "
+                                "keyframes rigid transforms only")
+            m = np.eye(4)
+            m[:3, :3], m[:3, 3] = rot, trans
+            mats.append(m)
+        motions.append(mats)
+
+    s = scene.camplace
+    s.voxel_size = cell.grid.voxel_size
+    s.steps = cell.steps
+    s.l_d, s.l_v, s.w_d, s.w_v = cell.importance.l_d, cell.importance.l_v, cell.importance.w_d, cell.importance.w_v
+    s.functions.clear()
+    for term in cell.importance.extra:
+        item = s.functions.add()
+        item.name, item.weight, item.params = term.name, term.weight, json.dumps(dict(term.params))
+    cam = cell.camera
+    if cam.name in PRESETS and PRESETS[cam.name] == cam:
+        s.camera_preset = cam.name
+    else:
+        s.camera_preset = "custom"
+    s.hfov, s.vfov = math.radians(cam.hfov_deg), math.radians(cam.vfov_deg)
+    s.width, s.height, s.near, s.far = cam.width, cam.height, cam.near, cam.far
+    p = cell.planner
+    s.max_cameras, s.target_coverage, s.visibility = p.max_cameras, p.target_coverage, p.visibility
+    s.memory_limit_gb, s.threads = p.memory_limit_gb, p.threads
+    s.candidate_spacing = p.candidate_spacing
+    s.cell_name = cell.name
+    scene_timing(scene, cell.steps, cell.period, float(cell.times[0]))
+
+    box_object(scene, "Workspace", "WORKSPACE", cell.grid.origin, cell.grid.max_corner, coll)
+    for i, mesh in enumerate(cell.static):
+        obj = mesh_object(scene, mesh.name, "STATIC", mesh.vertices, mesh.faces, coll)
+        obj["camplace_order"] = i
+    for i, vol in enumerate(cell.mount_volumes):
+        obj = box_object(scene, f"Mount {vol.name}", "MOUNT_VOLUME", vol.min, vol.max, coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = vol.name
+        obj.camplace.spacing = float(vol.spacing)
+    for i, plane in enumerate(cell.access_planes):
+        obj = plane_object(scene, f"Access {plane.name}", plane.point, plane.normal, plane.l_max, collection=coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = plane.name
+    for i, zone in enumerate(cell.worker_zones):
+        obj = box_object(scene, f"Zone {zone.name}", "WORKER_ZONE", zone.min, zone.max, coll)
+        obj["camplace_order"] = i
+        obj["camplace_name"] = zone.name
+        obj.camplace.l_max = float(zone.l_max)
+    for i, (body, mats) in enumerate(zip(cell.hazards, motions)):
+        obj = mesh_object(scene, body.name, "HAZARD", body.vertices[0], body.faces, coll)
+        obj["camplace_order"] = i
+        obj.rotation_mode = "QUATERNION"
+        for t, m in enumerate(mats):
+            obj.matrix_world = Matrix(m.tolist())
+            obj.keyframe_insert("location", frame=1 + t)
+            obj.keyframe_insert("rotation_quaternion", frame=1 + t)
+        _linear(obj)
+    scene.frame_set(1)
+    return cell
+
+
+def _linear(obj):
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return
+    try:
+        curves = ad.action.fcurves
+    except AttributeError:   # Blender 5 layered actions
+        from bpy_extras import anim_utils
+        curves = anim_utils.action_get_channelbag_for_slot(ad.action, ad.action_slot).fcurves
+    for fc in curves:
+        for kp in fc.keyframe_points:
+            kp.interpolation = "LINEAR"
+
+
+# --------------------------------------------------------------------------------------------
+# results
+
+def _clear_own(collection_name: str, role: str, datablocks) -> None:
+    """Remove CamPlace's own objects of ``role`` from a collection (never a user's object there),
+    and their data when nothing else uses it."""
+    coll = bpy.data.collections.get(collection_name)
+    if coll is None:
+        return
+    for obj in list(coll.objects):
+        if role_of(obj) == role:
+            data = obj.data
+            bpy.data.objects.remove(obj, do_unlink=True)
+            if data is not None and data.users == 0:
+                datablocks.remove(data)
+
+
+def clear_results(scene):
+    """Remove CamPlace's own result cameras and their frustums (never user objects in the collection)."""
+    coll = bpy.data.collections.get(RESULTS)
+    # the cameras first: the loop removes their frustums, which are in this collection too
+    cams = [o for o in coll.objects if role_of(o) == RESULT_ROLE] if coll is not None else []
+    for cam in cams:
+        for child in list(cam.children):
+            if child.get("camplace_frustum"):
+                mesh = child.data
+                bpy.data.objects.remove(child, do_unlink=True)
+                if mesh is not None and mesh.users == 0:
+                    bpy.data.meshes.remove(mesh)
+    _clear_own(RESULTS, RESULT_ROLE, bpy.data.cameras)
+
+
+def frustum_depth(cam_location, workspace_lo, workspace_hi, near, far):
+    """How deep (m) a camera's drawn frustum reaches: to the far limit, or to the workspace's
+    farthest corner when that is nearer (the range beyond it holds nothing to see)."""
+    lo, hi = np.asarray(workspace_lo, float), np.asarray(workspace_hi, float)
+    corners = np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    reach = float(np.linalg.norm(corners - np.asarray(tuple(cam_location), float), axis=1).max())
+    return max(min(far, reach), near * 1.5)
+
+
+def frustum_vertices(hfov_deg, vfov_deg, near, depth):
+    """8 vertices (camera frame: looking along -Z, +Y up) of the view frustum from ``near`` to ``depth``."""
+    tx, ty = math.tan(math.radians(hfov_deg) / 2), math.tan(math.radians(vfov_deg) / 2)
+    return [(sx * tx * d, sy * ty * d, -d) for d in (near, depth) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+
+FRUSTUM_FACES = [(0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7), (4, 5, 6, 7)]
+
+
+def _camera_material(i: int):
+    """The colour of the i-th planned camera's frustum (made once per file)."""
+    name = f"CamPlace Camera {i + 1}"
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    mat.diffuse_color = (*camera_colour(i), 1.0)
+    return mat
+
+
+def _frustum_object(cam, i, model, lo, hi, coll):
+    """A child of camera ``cam``: its view frustum from the model's near limit to its far limit
+    (or the workspace's far corner), its edges in the camera's colour; moves with the camera."""
+    depth = frustum_depth(cam.location, lo, hi, model.near, model.far)
+    mesh = bpy.data.meshes.new(f"{cam.name} Frustum")
+    mesh.from_pydata(frustum_vertices(model.hfov_deg, model.vfov_deg, model.near, depth), [], FRUSTUM_FACES)
+    mesh.update()
+    mesh.materials.append(_camera_material(i))
+    obj = bpy.data.objects.new(f"{cam.name} Frustum", mesh)
+    obj["camplace_frustum"] = True
+    obj.parent = cam
+    obj.hide_select = True
+    obj.color = (*camera_colour(i), 1.0)
+    # Edges only, as thin struts in the camera's colour: see-through faces spanning the whole cell
+    # tinted everything behind them.
+    wire = obj.modifiers.new("CamPlace Frustum Edges", "WIREFRAME")
+    wire.thickness = 0.008
+    wire.use_replace = True
+    coll.objects.link(obj)
+    return obj
+
+
+def no_camera_reason(plan) -> str:
+    """Why a plan holds no camera, in words (its stop reason)."""
+    if plan.stop_reason == "no_gain":
+        return ("no candidate camera position sees any voxel of importance > 0 — is a mount volume inside an obstacle "
+                "(e.g. the table), or out of sight of the robot? Move the mount volumes")
+    return f"the planner chose no camera (stop: {plan.stop_reason})"
+
+
+def write_plan(scene, cell, plan):
+    """Cameras of a plan into "CamPlace Results" (replacing CamPlace's earlier ones) and the results list.
+
+    Each camera: location and quaternion of the plan, ``sensor_fit = 'HORIZONTAL'`` with
+    ``angle_x`` = the model's horizontal FOV (exact at any render resolution), clip = near/far; the
+    model's FOVs and resolution are stored on the object (``camplace_fov_deg``, ``camplace_resolution``).
+    The scene's render settings stay the user's: Blender derives a camera's vertical FOV from the
+    render aspect, so it is the model's in an image of aspect tan(h/2) : tan(v/2) (1.71 : 1 for the
+    D435 depth stream, whose 640 × 480 pixels are not square). A plan without cameras is a
+    CellError saying why, and the earlier result is kept.
+    """
+    if not plan.cameras:
+        raise CellError(f"{no_camera_reason(plan)}; the earlier result is kept")
+    clear_results(scene)
+    coll = _collection(scene, RESULTS)
+    model = cell.camera
+    objs = []
+    for c in plan.cameras:
+        name = c.name.replace("_", " ") if c.name.startswith("CamPlace") else f"CamPlace {c.name}"
+        data = bpy.data.cameras.new(name)
+        data.sensor_fit = "HORIZONTAL"
+        data.angle_x = math.radians(model.hfov_deg)
+        data.clip_start = max(model.near, 1e-4)
+        data.clip_end = model.far
+        obj = bpy.data.objects.new(name, data)
+        obj.rotation_mode = "QUATERNION"
+        obj.location = tuple(c.pose.position)
+        obj.rotation_quaternion = Quaternion(c.pose.quaternion_wxyz())
+        set_role(obj, RESULT_ROLE)
+        # Coloured, labelled and small (the default 1 m frame looked like the helper boxes).
+        i = len(objs)
+        obj.color = (*camera_colour(i), 1.0)
+        obj.show_name = True
+        data.display_size = 0.2
+        obj["camplace_gain"] = float(c.gain)
+        obj["camplace_coverage"] = float(c.coverage)
+        obj["camplace_camera_model"] = model.name
+        obj["camplace_fov_deg"] = [float(model.hfov_deg), float(model.vfov_deg)]
+        obj["camplace_resolution"] = [int(model.width), int(model.height)]
+        coll.objects.link(obj)
+        _frustum_object(obj, i, model, cell.grid.origin, cell.grid.max_corner, coll)
+        objs.append(obj)
+    write_results(scene, plan, [o.name for o in objs], "plan")
+    return objs
+
+
+def write_results(scene, plan, names, kind):
+    s = scene.camplace
+    s.results.clear()
+    for name, c in zip(names, plan.cameras):
+        item = s.results.add()
+        item.camera, item.gain, item.coverage = name, float(c.gain), float(c.coverage)
+    s.coverage = float(plan.coverage)
+    s.result_kind = kind
+
+
+# --------------------------------------------------------------------------------------------
+# importance visualisation
+
+IMPORTANCE = voxels.IMPORTANCE
+IMPORTANCE_ROLE = voxels.IMPORTANCE_ROLE
+
+
+def clear_importance():
+    _clear_own(IMPORTANCE, IMPORTANCE_ROLE, bpy.data.meshes)
+
+
+def write_importance(scene, cell, imp, frames):
+    """The importance map as ONE object driven by the frame (:mod:`.voxels`), replacing CamPlace's
+    earlier importance objects (also the one-object-per-step ones of older versions).
+
+    Returns the object; it shows the voxels of the current frame's step, coloured and made
+    see-through by importance (yellow → crimson on the √(importance / peak) scale).
+    """
+    clear_importance()
+    obj = voxels.build(scene, _collection(scene, IMPORTANCE), cell, imp, frames)
+    scene.frame_set(scene.frame_current)
+    return obj

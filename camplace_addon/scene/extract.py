@@ -1,0 +1,355 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Scene → :class:`core.cell.workcell.Workcell` (main thread only: it needs ``bpy``).
+
+Objects take part through their role ``obj.camplace.role`` (:data:`.props.ROLES`):
+
+- ``WORKSPACE``    its world bounding box is the voxel grid (voxels of ``scene.camplace.voxel_size``)
+- ``HAZARD``       a mesh that moves through the cycle (also: every mesh below an object of role ``ROBOT``)
+- ``STATIC``       an obstacle that does not move (sampled at the current frame)
+- ``MOUNT_VOLUME`` world bounding box where cameras may go (``obj.camplace.spacing`` > 0 overrides the spacing)
+- ``ACCESS_PLANE`` a plane: point = location, normal = local +Z in world (``obj.camplace.l_max`` > 0 overrides l_max)
+- ``WORKER_ZONE``  world bounding box (an empty: its location) where the worker stands (``obj.camplace.l_max``)
+
+An object still carrying the old free-text custom property ``camplace_role`` (a file or script of
+an older version not migrated yet, see :func:`.props.migrate_legacy`) is read through it; a text
+that is no role is refused with the object's name.
+
+An object's ``camplace_name`` custom property, when present, is its name in the cell (import-cell
+sets it to the cell file's name); otherwise the object's name is used.
+
+The cycle is the scene's frame range, ``frame_start`` … ``frame_end`` + 1 (which wraps to
+``frame_start``), sampled at ``scene.camplace.steps`` evenly spaced (sub)frames; frames are
+converted to seconds with the scene's frame rate (``fps / fps_base``).
+
+Precision: Blender stores coordinates and settings as float32 (0.1 → 0.10000000149).  Box bounds,
+plane points and normals, mesh vertices (m) and float settings are rounded to 6 decimals (1 µm),
+which gives back the decimals a user typed or a cell file held: without it a grid of 1.6 m / 0.1 m
+comes out as 16.0000001 voxels (rounded up to 17) and a table top at z = 0.2 lies 3 nm inside the
+next voxel layer.  Moving hazards are still only as exact as Blender's float32 evaluation
+(≲ 1e-6 m after rounding).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+import bpy
+from mathutils import Vector
+
+from ...core.cell import camera as core_camera
+from ...core.cell import workcell as wc
+from ...core.errors import CellError
+from ...core.geometry.grid import Grid
+from ...core.importance import builtin_registry
+from ..ui.props import LEGACY_ROLE, LEGACY_ROLES
+
+ROUND = 6   # decimals (m) for box bounds, plane points and normals
+
+
+def role(obj) -> str:
+    """The object's role identifier (``"NONE"`` when it has none)."""
+    r = obj.camplace.role
+    if r == "NONE" and LEGACY_ROLE in obj.keys():
+        return LEGACY_ROLES.get(str(obj[LEGACY_ROLE]), "NONE")
+    return r
+
+
+def check_legacy_roles(scene) -> None:
+    """CellError naming the first object whose old ``camplace_role`` text is no role (a typo)."""
+    for obj in scene.objects:
+        if obj.camplace.role == "NONE" and LEGACY_ROLE in obj.keys() and str(obj[LEGACY_ROLE]) not in LEGACY_ROLES:
+            raise CellError(f"object {obj.name!r}: custom property {LEGACY_ROLE} = {str(obj[LEGACY_ROLE])!r} is not a "
+                            f"CamPlace role (one of {', '.join(sorted(LEGACY_ROLES))}); set its role in the CamPlace tab")
+
+
+def cell_name(obj) -> str:
+    return str(obj.get("camplace_name", obj.name))
+
+
+def world_bounds(obj):
+    """(min, max) world corners (m) of an object's bounding box; an empty gives its location twice."""
+    mw = np.array(obj.matrix_world, float)
+    if obj.type == "EMPTY":
+        pts = mw[:3, 3][None]
+    else:
+        local = np.array([tuple(c) for c in obj.bound_box], float)
+        pts = local @ mw[:3, :3].T + mw[:3, 3]
+    lo, hi = np.round(pts.min(axis=0), ROUND), np.round(pts.max(axis=0), ROUND)
+    return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+
+
+def _objects(scene, wanted: str):
+    return sorted((o for o in scene.objects if role(o) == wanted), key=_order)
+
+
+def hazard_objects(scene):
+    """Meshes of role ``HAZARD`` and meshes below a ``ROBOT`` object (without a role of their own)."""
+    out = []
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        r = role(obj)
+        if r == "HAZARD":
+            out.append(obj)
+        elif r == "NONE":
+            parent = obj.parent
+            while parent is not None:
+                if role(parent) == "ROBOT":
+                    out.append(obj)
+                    break
+                parent = parent.parent
+    return sorted(out, key=_order)
+
+
+def _order(obj):
+    """Objects with ``camplace_order`` (set by import-cell: the cell file's order) first, then by name."""
+    order = obj.get("camplace_order")
+    return (0, int(order), obj.name) if order is not None else (1, 0, obj.name)
+
+
+def _mesh_arrays(obj, depsgraph):
+    """World vertices (V, 3) float64 and triangles (F, 3) int64 of an object's evaluated mesh."""
+    co, tri = _local_arrays(obj, depsgraph)
+    return _world(co, np.array(obj.evaluated_get(depsgraph).matrix_world, float)), tri.astype(np.int64)
+
+
+# Parent types that deform the child's mesh without a modifier of its own (Blender's "virtual
+# modifiers"): such a child is not rigid.
+_DEFORMING_PARENTS = ("ARMATURE", "LATTICE", "CURVE")
+
+
+def is_rigid(obj) -> bool:
+    """True when the object's evaluated mesh is its own mesh at every frame, so only its world
+    matrix moves it: no modifiers, no shape keys, no animated mesh data, no deforming parent.
+
+    Extraction reads such a mesh once and moves it by its world matrix at each frame, which gives
+    the very numbers reading the evaluated mesh at every frame gives (the same float32 vertices
+    times the same float64 matrix) without copying it out of Blender 70 times.
+    """
+    if obj.type != "MESH" or len(obj.modifiers) or obj.data.shape_keys is not None:
+        return False
+    if obj.data.animation_data is not None:
+        return False
+    parent = obj
+    while parent is not None:
+        if parent.parent is not None and parent.parent_type in _DEFORMING_PARENTS:
+            return False
+        parent = parent.parent
+    return True
+
+
+def _local_arrays(obj, depsgraph):
+    """Local vertices (V, 3) float32 and triangles (F, 3) int32 of an object's evaluated mesh."""
+    ev = obj.evaluated_get(depsgraph)
+    mesh = ev.to_mesh()
+    try:
+        mesh.calc_loop_triangles()
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tri)
+    finally:
+        ev.to_mesh_clear()
+    return co.reshape(-1, 3), tri.reshape(-1, 3)
+
+
+def _world(co, mw):
+    """World vertices (V, 3) float64 of float32 local ``co`` under the 4 × 4 matrix ``mw``, rounded
+    as every mesh CamPlace extracts is (the same operations as :func:`_mesh_arrays`)."""
+    return np.round(co.astype(np.float64) @ mw[:3, :3].T + mw[:3, 3], ROUND)
+
+
+#: {object name: (mesh fingerprint, world matrices (T, 4, 4), HazardBody)} of the rigid hazards of
+#: the last extraction.  A re-plan whose hazards have the same mesh and the same matrix at every
+#: sampled frame gets the very same HazardBody back (exact: the same numbers from the same inputs),
+#: which lets :mod:`.compute` see that the geometry is unchanged without hashing it again.  The
+#: arrays are the ones the session's cell already holds, so this keeps no second copy while the
+#: cell lives.
+_RIGID = {}
+
+
+def _mesh_fingerprint(mesh) -> str:
+    """Digest of a mesh's vertex coordinates and face corners (what a rigid hazard's shape is)."""
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    h = hashlib.sha1(co.tobytes())
+    h.update(corners.tobytes())
+    h.update(sizes.tobytes())
+    return h.hexdigest()
+
+
+def _rigid_body(obj, depsgraph, matrices):
+    """The HazardBody of a rigid hazard from its world matrices (T, 4, 4) at the sampled frames:
+    its mesh (read once) moved by each — or the last extraction's body when nothing changed."""
+    fingerprint = _mesh_fingerprint(obj.data)
+    name = cell_name(obj)
+    last = _RIGID.get(obj.name)
+    if last is not None and last[0] == fingerprint and last[2].name == name and np.array_equal(last[1], matrices):
+        return last[2]
+    co, tri = _local_arrays(obj, depsgraph)
+    body = wc.HazardBody(name, np.stack([_world(co, m) for m in matrices]), tri.astype(np.int64))
+    _RIGID[obj.name] = (fingerprint, matrices, body)
+    return body
+
+
+def cycle_frames(scene):
+    """(frames (T,) as floats, times (T,) s, period s) of the scene's cycle."""
+    s = scene.camplace
+    first, last = scene.frame_start, scene.frame_end
+    n_frames = last - first + 1
+    fps = scene.render.fps / scene.render.fps_base
+    frames = first + np.arange(s.steps) * (n_frames / s.steps)
+    t0 = float(s.time_offset)
+    times = t0 + (frames - first) / fps
+    return frames, times, n_frames / fps
+
+
+def _set_frame(scene, frame: float):
+    whole = int(math.floor(frame))
+    scene.frame_set(whole, subframe=float(frame - whole))
+
+
+def _r(value) -> float:
+    """A float32 setting as the decimal the user typed (to 1e-6): 0.1f → 0.1."""
+    return float(round(float(value), ROUND))
+
+
+def camera_model_from(settings):
+    camera = core_camera
+    if settings.camera_preset == "custom":
+        return camera.camera_model("custom", hfov_deg=_r(math.degrees(settings.hfov)),
+                                   vfov_deg=_r(math.degrees(settings.vfov)), width=settings.width, height=settings.height,
+                                   near=_r(settings.near), far=_r(settings.far))
+    return camera.camera_model(settings.camera_preset)
+
+
+def importance_params_from(settings):
+    import json
+
+    registry = builtin_registry()
+    extra = []
+    for f in settings.functions:
+        if f.name not in registry:
+            raise CellError(f"classification function {f.name!r} is not registered; known: {sorted(registry)}")
+        try:
+            params = json.loads(f.params or "{}")
+        except json.JSONDecodeError as exc:
+            raise CellError(f"classification function {f.name!r}: parameters are not a JSON object ({exc})") from None
+        if not isinstance(params, dict):
+            raise CellError(f"classification function {f.name!r}: parameters must be a JSON object like {{\"l_max\": 0.3}}")
+        extra.append(wc.ClassificationTerm(f.name, _r(f.weight), tuple(sorted(params.items()))))
+    return wc.ImportanceParams(_r(settings.l_d), _r(settings.l_v), _r(settings.w_d), _r(settings.w_v), tuple(extra))
+
+
+def planner_settings_from(settings):
+    return wc.PlannerSettings(
+        max_cameras=settings.max_cameras, target_coverage=_r(settings.target_coverage), visibility=settings.visibility,
+        candidate_spacing=_r(settings.candidate_spacing), memory_limit_gb=settings.memory_limit_gb,
+        threads=settings.threads)
+
+
+def workspace_object(scene):
+    found = _objects(scene, "WORKSPACE")
+    return found[0] if found else None
+
+
+def extract_workcell(context, scene=None):
+    """Build and validate the Workcell of ``scene``; CellError (one line) on bad input.
+
+    The scene's current frame is restored afterwards, whatever happens.
+    """
+    scene = scene or context.scene
+    s = scene.camplace
+    check_legacy_roles(scene)
+    spaces = _objects(scene, "WORKSPACE")
+    if not spaces:
+        raise CellError("the scene has no CamPlace workspace; add one (CamPlace ▸ Add Workspace) or set an object's "
+                        "CamPlace Role to Workspace")
+    if len(spaces) > 1:
+        raise CellError(f"the scene has {len(spaces)} workspace objects ({', '.join(o.name for o in spaces)}); keep one")
+    lo, hi = world_bounds(spaces[0])
+    grid = Grid.from_bounds(lo, hi, _r(s.voxel_size))
+
+    hazard_objs = hazard_objects(scene)
+    if not hazard_objs:
+        raise CellError("the scene has no hazard; select the robot's meshes and use CamPlace ▸ Mark Hazard")
+    frames, times, period = cycle_frames(scene)
+    current, sub = scene.frame_current, scene.frame_subframe
+    per_obj = {o.name: [] for o in hazard_objs}
+    faces = {}
+    static = []
+    # Rigid hazards (most robots: one mesh per link) need only their world matrix per frame; their
+    # mesh is read once (see _rigid_body).  Others are read from the evaluated mesh at every frame.
+    rigid = {o.name: is_rigid(o) for o in hazard_objs}
+    matrices = {name: [] for name, yes in rigid.items() if yes}
+    try:
+        for f in frames:
+            _set_frame(scene, float(f))
+            dg = context.evaluated_depsgraph_get()
+            for obj in hazard_objs:
+                if rigid[obj.name]:
+                    matrices[obj.name].append(np.array(obj.evaluated_get(dg).matrix_world, float))
+                    continue
+                v, tri = _mesh_arrays(obj, dg)
+                if obj.name not in faces:
+                    faces[obj.name] = tri
+                elif len(v) != len(per_obj[obj.name][0]) or not np.array_equal(tri, faces[obj.name]):
+                    raise CellError(f"hazard {obj.name!r}: its mesh topology changes at frame {f:g} (vertex or face "
+                                    "count/order differs); hazards need the same mesh at every frame — apply topology-"
+                                    "changing modifiers or animate the object's transform instead")
+                per_obj[obj.name].append(v)
+    finally:
+        scene.frame_set(current, subframe=sub)
+    dg = context.evaluated_depsgraph_get()
+    hazards = []
+    for obj in hazard_objs:
+        if rigid[obj.name]:
+            body = _rigid_body(obj, dg, np.stack(matrices[obj.name]))
+        else:
+            body = wc.HazardBody(cell_name(obj), np.stack(per_obj[obj.name]), faces[obj.name])
+        if len(body.faces) == 0:
+            raise CellError(f"hazard {obj.name!r} has no faces; mark a mesh with faces as hazard")
+        hazards.append(body)
+    for name in [n for n in _RIGID if n not in rigid]:   # objects no longer hazards
+        del _RIGID[name]
+    for obj in _objects(scene, "STATIC"):
+        if obj.type == "MESH":
+            v, tri = _mesh_arrays(obj, dg)
+            if len(tri):
+                static.append(wc.TriMesh(cell_name(obj), v, tri))
+    mounts = []
+    for obj in _objects(scene, "MOUNT_VOLUME"):
+        mlo, mhi = world_bounds(obj)
+        flat = [axis for axis, a, b in zip("XYZ", mlo, mhi) if b - a < 1e-6]
+        if flat:
+            raise CellError(f"mount volume {obj.name!r} is flat: it has no extent along {', '.join(flat)} (scale "
+                            f"{' '.join(flat)} is 0 or its mesh is flat); give it a size along {', '.join(flat)}, "
+                            "e.g. by scaling it, or delete it")
+        mounts.append(wc.MountVolume(cell_name(obj), mlo, mhi, _r(obj.camplace.spacing or s.candidate_spacing)))
+    planes = []
+    for obj in _objects(scene, "ACCESS_PLANE"):
+        mw = obj.matrix_world
+        normal = np.array(mw.to_3x3() @ Vector((0.0, 0.0, 1.0)), float)
+        normal = normal / max(np.linalg.norm(normal), 1e-300)
+        planes.append(wc.AccessPlane(cell_name(obj), tuple(float(v) for v in np.round(np.array(mw.translation, float), ROUND)),
+                                     tuple(float(v) + 0.0 for v in np.round(normal, ROUND)),
+                                     _r(obj.camplace.l_max or s.access_l_max)))
+    zones = []
+    for obj in _objects(scene, "WORKER_ZONE"):
+        zlo, zhi = world_bounds(obj)
+        zones.append(wc.WorkerZone(cell_name(obj), zlo, zhi, _r(obj.camplace.l_max or s.access_l_max)))
+    source = f"blender:{bpy.data.filepath}" if bpy.data.filepath else "blender:<unsaved>"
+    name = s.cell_name or (bpy.path.display_name_from_filepath(bpy.data.filepath)
+                                              if bpy.data.filepath else scene.name)
+    cell = wc.Workcell(name=str(name), grid=grid, times=np.asarray(times, float), period=float(period),
+                       hazards=tuple(hazards), static=tuple(static), mount_volumes=tuple(mounts),
+                       access_planes=tuple(planes), worker_zones=tuple(zones), camera=camera_model_from(s),
+                       importance=importance_params_from(s), planner=planner_settings_from(s), source=source)
+    return wc.validate_workcell(cell)

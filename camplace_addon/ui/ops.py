@@ -1,0 +1,535 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators: thin — gather inputs (main thread), call the pipeline (worker thread), write results.
+
+A bad input is reported with ``self.report({'ERROR'}, <CellError's one-line message>)`` and the
+scene is left as it was: results are written only after a successful run, on the main thread.
+Operators that change the scene are one undo step (``'UNDO'``; a modal one pushes it when it
+finishes, so a cancelled run leaves no step).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+import traceback
+
+import bpy
+from bpy.props import StringProperty
+from bpy_extras.io_utils import ImportHelper
+from mathutils import Vector
+
+from ...core import pipeline
+from ...core.cell.camera import pose_from_quaternion
+from ...core.errors import Cancelled, CellError
+from .. import compute, live
+from ..scene import extract, results, build as scene_build
+from .props import set_role
+
+
+def _cursor(context):
+    return Vector(context.scene.cursor.location)
+
+
+class _AddBox:
+    bl_options = {"REGISTER", "UNDO"}
+    role = ""
+    label = ""
+    half = (0.5, 0.5, 0.5)
+
+    def execute(self, context):
+        c = _cursor(context)
+        h = Vector(self.half)
+        obj = scene_build.box_object(context.scene, self.label, self.role, c - h, c + h)
+        for o in context.selected_objects:
+            o.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        return {"FINISHED"}
+
+
+class CAMPLACE_OT_add_workspace(_AddBox, bpy.types.Operator):
+    """Add the workspace box: its world bounding box is the voxel grid"""
+    bl_idname = "camplace.add_workspace"
+    bl_label = "Add Workspace"
+    role, label, half = "WORKSPACE", "Workspace", (1.0, 1.0, 1.0)
+
+
+class CAMPLACE_OT_add_mount_volume(_AddBox, bpy.types.Operator):
+    """Add a box where cameras may be mounted"""
+    bl_idname = "camplace.add_mount_volume"
+    bl_label = "Add Mount Volume"
+    role, label, half = "MOUNT_VOLUME", "Mount", (0.3, 0.05, 0.1)
+
+
+class CAMPLACE_OT_add_worker_zone(_AddBox, bpy.types.Operator):
+    """Add a box where the worker often stands"""
+    bl_idname = "camplace.add_worker_zone"
+    bl_label = "Add Worker Zone"
+    role, label, half = "WORKER_ZONE", "Zone", (0.3, 0.3, 0.9)
+
+
+class CAMPLACE_OT_add_access_plane(bpy.types.Operator):
+    """Add an access plane (normal = local +Z) where the worker enters"""
+    bl_idname = "camplace.add_access_plane"
+    bl_label = "Add Access Plane"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        obj = scene_build.plane_object(context.scene, "Access", _cursor(context), (0.0, 1.0, 0.0), size=1.0)
+        context.view_layer.objects.active = obj
+        return {"FINISHED"}
+
+
+class _Mark:
+    bl_options = {"REGISTER", "UNDO"}
+    role = ""
+
+    @classmethod
+    def poll(cls, context):
+        return any(o.type == "MESH" for o in context.selected_objects)
+
+    def execute(self, context):
+        n = 0
+        for obj in context.selected_objects:
+            if obj.type == "MESH":
+                set_role(obj, self.role)
+                n += 1
+        self.report({"INFO"}, f"{n} object(s) marked as {self.role.lower()}")
+        return {"FINISHED"}
+
+
+class CAMPLACE_OT_mark_hazard(_Mark, bpy.types.Operator):
+    """Mark the selected meshes as hazards (they move through the cycle)"""
+    bl_idname = "camplace.mark_hazard"
+    bl_label = "Mark Hazard"
+    role = "HAZARD"
+
+
+class CAMPLACE_OT_mark_static(_Mark, bpy.types.Operator):
+    """Mark the selected meshes as static obstacles"""
+    bl_idname = "camplace.mark_static"
+    bl_label = "Mark Static"
+    role = "STATIC"
+
+
+def _message(exc) -> str:
+    if isinstance(exc, CellError):
+        return str(exc)
+    traceback.print_exception(type(exc), exc, exc.__traceback__)
+    return f"internal error ({type(exc).__name__}: {exc}); see the console"
+
+
+class _Threaded:
+    """Gather inputs on the main thread, compute in a worker thread (Esc cancels), write on the main thread.
+
+    Every subclass defines ``bind(context)`` — main thread: reads the scene and returns
+    ``fn(progress)`` with the computation and all its inputs bound (no ``self``, no bpy: the worker
+    thread never touches the operator or Blender's data) — and ``write(context, result)`` (main
+    thread, after a successful run). ``invoke`` runs it modal with a progress bar and header text;
+    ``execute`` runs it synchronously (background mode, scripts, redo), or modal when ``invoke``
+    handed over to a file browser first (``self._modal_after_browser``).
+    """
+
+    _job = None
+    _timer = None
+    _modal_after_browser = False
+
+    @classmethod
+    def poll(cls, context):
+        # one CamPlace run at a time: a second one would write into a scene the first is changing
+        if compute.ACTIVE_JOBS:
+            cls.poll_message_set(f"CamPlace is busy ({', '.join(compute.ACTIVE_JOBS)}); wait or press Esc")
+            return False
+        return True
+
+    def _bound_job(self, context):
+        try:
+            return compute.Job(self.bind(context))
+        except Exception as exc:
+            self.report({"ERROR"}, _message(exc))
+            return None
+
+    def _finish(self, context, job):
+        if isinstance(job.error, Cancelled):
+            self.report({"WARNING"}, "CamPlace: cancelled; the scene is unchanged")
+            return {"CANCELLED"}
+        if job.error is not None:
+            self.report({"ERROR"}, _message(job.error))
+            return {"CANCELLED"}
+        try:
+            self.write(context, job.result)
+        except Exception as exc:
+            self.report({"ERROR"}, _message(exc))
+            return {"CANCELLED"}
+        # modal or not, FINISHED makes Blender push this operator's one undo step now, after the
+        # write (bl_options UNDO); a cancelled or failed run returns CANCELLED and pushes none
+        return {"FINISHED"}
+
+    def _can_run_modal(self, context):
+        return not bpy.app.background and context.window is not None
+
+    def execute(self, context):
+        job = self._bound_job(context)
+        if job is None:
+            return {"CANCELLED"}
+        if self._modal_after_browser and self._can_run_modal(context):
+            return self._start_modal(context, job)
+        return self._finish(context, job.start().join())
+
+    def invoke(self, context, event):
+        if not self._can_run_modal(context):
+            return self.execute(context)
+        job = self._bound_job(context)
+        if job is None:
+            return {"CANCELLED"}
+        return self._start_modal(context, job)
+
+    def _start_modal(self, context, job):
+        self._job = job.start()
+        compute.ACTIVE_JOBS[self.bl_label] = job
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _stop_ui(self, context):
+        wm = context.window_manager
+        if compute.ACTIVE_JOBS.get(self.bl_label) is self._job:
+            del compute.ACTIVE_JOBS[self.bl_label]
+        _redraw_sidebars(context)
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        if context.area is not None:
+            context.area.header_text_set(None)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        try:
+            return self._modal(context, event)
+        except Exception as exc:
+            # never leave a run registered (it would block every later one) or the progress shown
+            self._job.cancel()
+            self._stop_ui(context)
+            self.report({"ERROR"}, _message(exc))
+            return {"CANCELLED"}
+
+    def _modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()
+            return {"RUNNING_MODAL"}
+        if _is_undo_key(event):
+            # an undo while the worker runs would restore a scene this run then writes into, and
+            # mix its step with the earlier ones; the keys wait until it ends
+            if event.value == "PRESS":
+                self.report({"WARNING"}, f"CamPlace: {self.bl_label} is running; undo once it has finished "
+                                         "(Esc cancels it)")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":   # any window timer: a progress update too many does no harm
+            return {"PASS_THROUGH"}
+        if not job.done:
+            text = f"CamPlace: {job.stage} {100 * job.fraction:.0f}%  (Esc: cancel)"
+            if job.cancelled:
+                text = "CamPlace: cancelling…"
+            context.window_manager.progress_update(int(100 * job.fraction))
+            if context.workspace is not None:
+                context.workspace.status_text_set(text)
+            if context.area is not None:
+                context.area.header_text_set(text)
+            _redraw_sidebars(context)
+            return {"RUNNING_MODAL"}
+        self._stop_ui(context)
+        return self._finish(context, job)
+
+    def cancel(self, context):
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join()
+        self._stop_ui(context)
+
+
+def _object_names(scene) -> dict:
+    """{name in the cell: object name} of the mount volumes and static obstacles, for messages."""
+    return {extract.cell_name(o): o.name for o in scene.objects if extract.role(o) in ("MOUNT_VOLUME", "STATIC")}
+
+
+def _is_undo_key(event) -> bool:
+    """Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y (Cmd on macOS): the default keymap's undo and redo."""
+    return event.type in ("Z", "Y") and (event.ctrl or event.oskey)
+
+
+def _redraw_sidebars(context) -> None:
+    for window in context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+
+
+class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
+    """Plan cameras for the scene's cycle (Esc cancels); results go to the "CamPlace Results" collection"""
+    bl_idname = "camplace.plan"
+    bl_label = "Plan Cameras"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def bind(self, context):
+        t0 = time.perf_counter()
+        cell = extract.extract_workcell(context)
+        compute.LAST_TIMINGS.clear()
+        compute.LAST_TIMINGS["extract"] = time.perf_counter() - t0
+        return functools.partial(compute.plan, cell, context.scene.camplace.optimizer)
+
+    def write(self, context, run):
+        t0 = time.perf_counter()
+        self._write(context, run)
+        t = compute.LAST_TIMINGS
+        t["write"] = time.perf_counter() - t0
+        # one line with the stages, so a slow re-plan shows where its time went
+        print("CamPlace plan: " + ", ".join(f"{k} {v:.3f} s" for k, v in t.items()))
+
+    def _write(self, context, run):
+        plan, scene = run.plan, context.scene
+        if not plan.cameras:
+            # the earlier result stays; the reason stays in the panel until the next plan
+            why = "; ".join(pipeline.no_camera_reasons(run, _object_names(scene)))
+            scene.camplace.plan_message = f"No camera found: {why}. The earlier result is kept."
+            self.report({"WARNING"}, f"CamPlace: no camera found: {why}; the earlier result is kept")
+            return
+        refs = results.capture_refs(context)
+        objs = scene_build.write_plan(scene, run.cell, plan)
+        results.record_plan(scene, plan, [o.name for o in objs])
+        results.restore_refs(context, refs, objs)
+        live.remember(scene, run, "plan")   # its prepared state stays for live coverage
+        self.report({"INFO"}, f"CamPlace: {len(plan.cameras)} camera(s), coverage {100 * plan.coverage:.2f}% "
+                              f"(stop: {plan.stop_reason})")
+
+
+class CAMPLACE_OT_compute_importance(_Threaded, bpy.types.Operator):
+    """Compute the importance voxel map and show it: one object following the frame (CamPlace ▸ Plan ▸ Importance Display)"""
+    bl_idname = "camplace.compute_importance"
+    bl_label = "Compute Importance"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def bind(self, context):
+        cell = extract.extract_workcell(context)
+        frames = extract.cycle_frames(context.scene)[0]
+        return functools.partial(_importance_job, cell, frames)
+
+    def write(self, context, result):
+        cell, imp, frames = result
+        scene_build.write_importance(context.scene, cell, imp, frames)   # one object for the cycle
+        voxels = int((imp.importance > 0).sum())
+        self.report({"INFO"}, f"CamPlace: importance over {imp.importance.shape[0]} steps ({voxels} voxel-steps > 0)")
+
+
+def _importance_job(cell, frames, progress):
+    return cell, compute.importance(cell, progress), frames
+
+
+def camera_poses(objs):
+    """(poses, names) of camera objects from their world location and rotation."""
+    poses, names = [], []
+    for obj in objs:
+        loc, rot, _ = obj.matrix_world.decompose()
+        poses.append(pose_from_quaternion(tuple(loc), tuple(rot)))
+        names.append(obj.name)
+    return poses, names
+
+
+class CAMPLACE_OT_evaluate(_Threaded, bpy.types.Operator):
+    """Coverage of the selected camera objects (Esc cancels); the results list is updated"""
+    bl_idname = "camplace.evaluate"
+    bl_label = "Evaluate Selected Cameras"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not any(o.type == "CAMERA" for o in context.selected_objects):
+            cls.poll_message_set("select the camera objects to evaluate")
+            return False
+        return super().poll(context)
+
+    def bind(self, context):
+        cams = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
+        cell = extract.extract_workcell(context)
+        poses, names = camera_poses(cams)
+        return functools.partial(compute.evaluate, cell, poses, names)
+
+    def write(self, context, run):
+        names = [c.name for c in run.plan.cameras]
+        results.record_evaluation(context.scene, run.plan, names)   # beside the plan, never over it
+        live.remember(context.scene, run, "evaluation")
+        self.report({"INFO"}, f"CamPlace: {len(names)} camera(s) cover {100 * run.plan.coverage:.2f}%")
+
+
+class CAMPLACE_OT_look_through(bpy.types.Operator):
+    """Look through this camera: it becomes the scene camera and the 3D views show its view (Numpad 0 then too)"""
+    bl_idname = "camplace.look_through"
+    bl_label = "Look Through Camera"
+    bl_options = {"REGISTER", "UNDO"}
+    camera: StringProperty(name="Camera", description="Name of the camera object")
+
+    def execute(self, context):
+        obj = context.scene.objects.get(self.camera)
+        if obj is None or obj.type != "CAMERA":
+            self.report({"ERROR"}, f"CamPlace: no camera {self.camera!r} in the scene; plan again")
+            return {"CANCELLED"}
+        results.look_through(context, obj)
+        return {"FINISHED"}
+
+
+class CAMPLACE_OT_import_cell(bpy.types.Operator, ImportHelper):
+    """Create the objects of a CamPlace cell.toml in this scene and copy its settings"""
+    bl_idname = "camplace.import_cell"
+    bl_label = "Import Cell (.toml)"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filename_ext = ".toml"
+    filter_glob: StringProperty(default="*.toml", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        # dropped on the viewport (FileHandler) the file is given: no file browser
+        if self.filepath:
+            return self.execute(context)
+        return ImportHelper.invoke(self, context, event)
+
+    def execute(self, context):
+        before = set(context.scene.objects)
+        cube = untouched_factory_cube(context.scene)
+        try:
+            cell = scene_build.import_cell(context, self.filepath)
+        except Exception as exc:
+            self.report({"ERROR"}, _message(exc))
+            return {"CANCELLED"}
+        new = [o for o in context.scene.objects if o not in before]
+        mark_cell_robot(self.filepath, new)
+        if cube is not None:
+            # the factory cube (2 m, at the origin) would hide the table and the robot
+            mesh = cube.data
+            bpy.data.objects.remove(cube, do_unlink=True)
+            if mesh.users == 0:
+                bpy.data.meshes.remove(mesh)
+        frame_objects(context, new)
+        self.report({"INFO"}, f"CamPlace: imported {cell.name} ({len(cell.hazards)} hazard bodies, {cell.steps} steps)")
+        return {"FINISHED"}
+
+
+def untouched_factory_cube(scene):
+    """Blender's startup cube when nobody changed it (name, place, size, mesh, no role), else None."""
+    obj = scene.objects.get("Cube")
+    if obj is None or obj.type != "MESH" or obj.camplace.role != "NONE" or obj.animation_data is not None:
+        return None
+    # custom properties a user added (Blender < 4.4 also lists registered groups such as ours in keys())
+    custom = [k for k in obj.keys() if k not in obj.bl_rna.properties]
+    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or custom:
+        return None
+    if any(abs(a - b) > 1e-6 for row_a, row_b in zip(obj.matrix_world, ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0),
+                                                                          (0, 0, 0, 1))) for a, b in zip(row_a, row_b)):
+        return None
+    verts = obj.data.vertices
+    if len(verts) != 8 or len(obj.data.polygons) != 6 or any(abs(abs(c) - 1.0) > 1e-6 for v in verts for c in v.co):
+        return None
+    return obj
+
+
+def mark_cell_robot(path, objs) -> None:
+    """Tag the hazards Import Cell made from the cell's [robot] with its name, so the Robot panel
+    can say where they came from (they are keyframed rigid bodies, not a posable URDF robot)."""
+    import tomllib
+    from pathlib import Path
+
+    try:
+        with open(bpy.path.abspath(path), "rb") as fh:
+            urdf = tomllib.load(fh).get("robot", {}).get("urdf")
+    except (OSError, tomllib.TOMLDecodeError):
+        return
+    if not urdf:
+        return
+    for obj in objs:
+        if extract.role(obj) == "HAZARD":
+            obj["camplace_cell_robot"] = Path(urdf).stem
+            obj["camplace_cell_file"] = str(path)
+
+
+def frame_objects(context, objs) -> None:
+    """Frame ``objs`` in every 3D view of the window (nothing without a window, e.g. batch mode)."""
+    if context.window is None or not objs:
+        return
+    layer = context.view_layer
+    for o in context.selected_objects:
+        o.select_set(False)
+    for o in objs:
+        if o.visible_get():
+            o.select_set(True)
+    workspace = next((o for o in objs if extract.role(o) == "WORKSPACE"), objs[0])
+    layer.objects.active = workspace
+    for area in context.window.screen.areas:
+        if area.type != "VIEW_3D":
+            continue
+        region = next((r for r in area.regions if r.type == "WINDOW"), None)
+        if region is None:
+            continue
+        with context.temp_override(area=area, region=region):
+            bpy.ops.view3d.view_selected()
+
+
+class CAMPLACE_OT_function_add(bpy.types.Operator):
+    """Add a further classification function (eq. 4) from the core's registry"""
+    bl_idname = "camplace.function_add"
+    bl_label = "Add Classification Function"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        context.scene.camplace.functions.add()
+        return {"FINISHED"}
+
+
+class CAMPLACE_OT_function_remove(bpy.types.Operator):
+    """Remove a further classification function"""
+    bl_idname = "camplace.function_remove"
+    bl_label = "Remove Classification Function"
+    bl_options = {"REGISTER", "UNDO"}
+    index: bpy.props.IntProperty()
+
+    def execute(self, context):
+        functions = context.scene.camplace.functions
+        if not 0 <= self.index < len(functions):
+            self.report({"ERROR"}, f"no classification function #{self.index + 1}")
+            return {"CANCELLED"}
+        functions.remove(self.index)
+        return {"FINISHED"}
+
+
+class _DropOnViewport:
+    bl_file_extensions = ""
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+# Drag and drop onto the 3D view (Blender 4.1 and later have FileHandler).
+FILE_HANDLERS = ()
+if hasattr(bpy.types, "FileHandler"):
+    class CAMPLACE_FH_cell(_DropOnViewport, bpy.types.FileHandler):
+        bl_idname = "CAMPLACE_FH_cell"
+        bl_label = "CamPlace cell"
+        bl_import_operator = "camplace.import_cell"
+        bl_file_extensions = ".toml"
+
+    class CAMPLACE_FH_urdf(_DropOnViewport, bpy.types.FileHandler):
+        bl_idname = "CAMPLACE_FH_urdf"
+        bl_label = "CamPlace URDF robot"
+        bl_import_operator = "camplace.import_urdf"
+        bl_file_extensions = ".urdf"
+
+    FILE_HANDLERS = (CAMPLACE_FH_cell, CAMPLACE_FH_urdf)
+
+
+CLASSES = (CAMPLACE_OT_function_add, CAMPLACE_OT_function_remove, CAMPLACE_OT_add_workspace, CAMPLACE_OT_add_mount_volume, CAMPLACE_OT_add_access_plane,
+           CAMPLACE_OT_add_worker_zone, CAMPLACE_OT_mark_hazard, CAMPLACE_OT_mark_static, CAMPLACE_OT_plan,
+           CAMPLACE_OT_compute_importance,
+           CAMPLACE_OT_evaluate, CAMPLACE_OT_look_through, CAMPLACE_OT_import_cell)

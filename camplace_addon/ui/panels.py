@@ -1,0 +1,255 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""User interface: the "CamPlace" tab of the 3D View sidebar (N panel)."""
+
+import bpy
+
+
+class _Panel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "CamPlace"
+
+
+class CAMPLACE_PT_main(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_main"
+    bl_label = "CamPlace"
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = self.layout
+        col = layout.column(align=True)
+        col.operator("camplace.import_cell", icon="IMPORT")
+        col.separator()
+        col.operator("camplace.add_workspace", icon="MESH_CUBE")
+        col.operator("camplace.add_mount_volume", icon="CUBE")
+        col.operator("camplace.add_access_plane", icon="MESH_PLANE")
+        col.operator("camplace.add_worker_zone", icon="USER")
+        row = col.row(align=True)
+        row.operator("camplace.mark_hazard")
+        row.operator("camplace.mark_static")
+
+
+class CAMPLACE_PT_object(_Panel, bpy.types.Panel):
+    """The active object's part in the cell (its own panel, so the buttons above never move)."""
+    bl_idname = "CAMPLACE_PT_object"
+    bl_label = "Active Object"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None
+
+    def draw(self, context):
+        obj = context.active_object
+        col = _split(self.layout)
+        col.label(text=obj.name, icon="OBJECT_DATA")
+        col.prop(obj.camplace, "role", text="Role")
+        if obj.camplace.role == "MOUNT_VOLUME":
+            col.prop(obj.camplace, "spacing")
+        elif obj.camplace.role in ("ACCESS_PLANE", "WORKER_ZONE"):
+            col.prop(obj.camplace, "l_max")
+
+
+def _split(layout):
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout.column()
+
+
+class CAMPLACE_PT_settings(_Panel, bpy.types.Panel):
+    """The planner settings, in three sub-panels (short labels: each reads at the default width)."""
+    bl_idname = "CAMPLACE_PT_settings"
+    bl_label = "Settings"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        self.layout.label(text="Importance, camera and planner", icon="PREFERENCES")
+
+
+class CAMPLACE_PT_settings_importance(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_importance"
+    bl_label = "Importance"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
+        s = context.scene.camplace
+        col = _split(self.layout)
+        col.prop(s, "voxel_size", text="Voxel Size")
+        col.prop(s, "steps")
+        col.prop(s, "l_d")
+        col.prop(s, "l_v")
+        col.prop(s, "w_d")
+        col.prop(s, "w_v")
+        col.prop(s, "access_l_max", text="Access l_max")
+        box = self.layout.box()
+        box.label(text="Further functions (eq. 4)")
+        for i, f in enumerate(s.functions):
+            row = box.row(align=True)
+            row.prop(f, "name", text="")
+            row.prop(f, "weight", text="w")
+            row.operator("camplace.function_remove", text="", icon="X").index = i
+            box.prop(f, "params", text="")
+        box.operator("camplace.function_add", text="Add Function", icon="ADD")
+
+
+class CAMPLACE_PT_settings_camera(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_camera"
+    bl_label = "Camera"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
+        s = context.scene.camplace
+        col = _split(self.layout)
+        col.prop(s, "camera_preset", text="Model")
+        if s.camera_preset == "custom":
+            col.prop(s, "hfov", text="H. FOV")
+            col.prop(s, "vfov", text="V. FOV")
+            col.prop(s, "width")
+            col.prop(s, "height")
+            col.prop(s, "near")
+            col.prop(s, "far")
+
+
+class CAMPLACE_PT_settings_planner(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_settings_planner"
+    bl_label = "Planner"
+    bl_parent_id = "CAMPLACE_PT_settings"
+
+    def draw(self, context):
+        s = context.scene.camplace
+        col = _split(self.layout)
+        col.prop(s, "candidate_spacing", text="Spacing")
+        col.prop(s, "max_cameras", text="Cameras")
+        col.prop(s, "target_coverage", text="Target")
+        col.prop(s, "visibility")
+        col.prop(s, "memory_limit_gb", text="Memory (GB)")
+        col.prop(s, "threads")
+
+
+def _short(name: str) -> str:
+    return name[len("CamPlace "):] if name.startswith("CamPlace ") else name
+
+
+def _stale_box(layout, reasons, what):
+    box = layout.box()
+    box.alert = True
+    box.label(text=f"Stale: the {what} no longer holds", icon="ERROR")
+    for reason in reasons[:4]:
+        box.label(text=reason)
+    if len(reasons) > 4:
+        box.label(text=f"… and {len(reasons) - 4} more changes")
+    box.label(text="Plan or Evaluate again")
+
+
+def _result_rows(layout, items, scene):
+    col = layout.column(align=True)
+    for r in items:
+        row = col.row(align=True)
+        row.label(text=f"{_short(r.camera)}: +{100 * r.gain:.1f} % → {100 * r.coverage:.1f} %")
+        if r.camera in scene.objects:
+            op = row.operator("camplace.look_through", text="", icon="HIDE_OFF")
+            op.camera = r.camera
+
+
+class CAMPLACE_PT_results(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_results"
+    bl_label = "Plan"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        from .. import compute
+        from ..scene import results
+        layout = self.layout
+        scene = context.scene
+        s = scene.camplace
+        row = layout.row()
+        row.use_property_split = False
+        row.prop(s, "optimizer", text="")
+        col = layout.column(align=True)
+        col.operator("camplace.compute_importance", icon="LIGHTPROBE_VOLUME")
+        col.operator("camplace.plan", icon="VIEW_CAMERA")
+        col.operator("camplace.evaluate", text="Evaluate Selected", icon="CHECKMARK")
+        for label, job in compute.ACTIVE_JOBS.items():
+            text = f"{label}: {job.stage} (Esc cancels)"
+            if hasattr(layout, "progress"):   # Blender 4.0 and later
+                layout.progress(factor=job.fraction, type="BAR", text=text)
+            else:
+                layout.label(text=f"{text} {100 * job.fraction:.0f} %", icon="TIME")
+        if s.plan_message:
+            box = layout.box()
+            box.alert = True
+            for i, line in enumerate(_wrap(s.plan_message, 40)):
+                box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+        if s.result_kind == "plan":
+            layout.label(text=f"Plan: coverage {100 * s.coverage:.2f} %", icon="VIEW_CAMERA")
+            stale = results.stale_reasons(scene, "plan")
+            if stale:
+                _stale_box(layout, stale, "plan")
+            _result_rows(layout, s.results, scene)
+        if len(s.evaluation):
+            layout.label(text=f"Evaluation: coverage {100 * s.evaluation_coverage:.2f} %", icon="CHECKMARK")
+            stale = results.stale_reasons(scene, "evaluation")
+            if stale:
+                _stale_box(layout, stale, "evaluation")
+            _result_rows(layout, s.evaluation, scene)
+
+
+def _wrap(text: str, width: int) -> list:
+    """Words of ``text`` in lines of at most ``width`` characters (labels do not wrap by themselves)."""
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    return lines + ([line] if line else [])
+
+
+class CAMPLACE_PT_robot(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_robot"
+    bl_label = "Robot"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        from ..scene import robot
+        layout = self.layout
+        layout.operator("camplace.import_urdf", icon="IMPORT")
+        root = robot.active_root(context)
+        if root is None:
+            from_cell = robot.cell_robots(context.scene)
+            if not from_cell:
+                layout.label(text="No CamPlace robot in the scene")
+            for name, links in from_cell.items():
+                box = layout.box()
+                box.label(text=f"{name} (from the cell file)", icon="ARMATURE_DATA")
+                box.label(text=f"{len(links)} links keyframed over the cycle")
+                box.label(text="Its waypoints are the cell file's:")
+                box.label(text="edit them there and Import Cell again")
+            return
+        layout.label(text=root.name, icon="ARMATURE_DATA")
+        col = layout.column(align=True)
+        for name in root.get("camplace_joints", []):
+            col.prop(root, f'["{name}"]', text=f"{name} (°)")
+        col = layout.column(align=True)
+        col.operator("camplace.apply_joints", icon="POSE_HLT")
+        col.operator("camplace.add_waypoint", icon="KEYFRAME")
+        col.operator("camplace.animate_cycle", icon="PLAY")
+        for w in sorted((w for w in context.scene.camplace.waypoints if w.robot == root.name), key=lambda w: w.frame):
+            values = ", ".join(f"{j.value:.1f}" for j in w.joints)
+            layout.label(text=f"frame {w.frame}: {values}")
+
+
+class CAMPLACE_PT_images(_Panel, bpy.types.Panel):
+    bl_idname = "CAMPLACE_PT_images"
+    bl_label = "Images"
+    bl_parent_id = "CAMPLACE_PT_main"
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
+        col.operator("camplace.render", text="Render Importance", icon="RENDER_STILL").view = "importance"
+        col.operator("camplace.render", text="Render Coverage", icon="RENDER_STILL").view = "coverage"
+
+
+CLASSES = (CAMPLACE_PT_main, CAMPLACE_PT_results, CAMPLACE_PT_settings, CAMPLACE_PT_settings_importance,
+           CAMPLACE_PT_settings_camera, CAMPLACE_PT_settings_planner, CAMPLACE_PT_robot, CAMPLACE_PT_images,
+           CAMPLACE_PT_object)

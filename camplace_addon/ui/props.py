@@ -1,0 +1,323 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""CamPlace's settings, stored in the .blend file: ``scene.camplace`` (every setting of a scene)
+and ``object.camplace`` (an object's role in the cell and its per-object overrides).
+
+Angles use ``subtype='ANGLE'``: Blender shows degrees but stores radians; :mod:`.extract`
+converts to the core's degrees.
+
+Files saved before these groups existed carried the role as the free-text custom property
+``camplace_role`` (and ``camplace_spacing`` / ``camplace_l_max`` on objects,
+``camplace_time_offset`` / ``camplace_cell_name`` on the scene): :func:`migrate_legacy` moves
+them into the groups once, when such a file is loaded; a role text that is no CamPlace role is
+left in place and named in the console, and extraction refuses it with the object's name.
+"""
+
+import math
+import os
+import site
+import sys
+
+import bpy
+from bpy.app.handlers import persistent
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+                       PointerProperty, StringProperty)
+
+from ...core.selection.registry import builtin_optimizers
+
+# (identifier, label, description); NONE: the object takes no part (hazards may still be found
+# through a parent of role ROBOT).
+ROLES = (
+    ("NONE", "None", "Not part of the cell (a mesh below a Robot object is still a hazard)"),
+    ("WORKSPACE", "Workspace", "Its world bounding box is the voxel grid (one per scene)"),
+    ("HAZARD", "Hazard", "A mesh that moves through the work cycle (the robot, its tool, the workpiece)"),
+    ("STATIC", "Static Obstacle", "A mesh that does not move; blocks the cameras' view"),
+    ("MOUNT_VOLUME", "Mount Volume", "Its world bounding box holds the candidate camera positions"),
+    ("ACCESS_PLANE", "Access Plane", "Where the worker enters: point = location, normal = local +Z"),
+    ("WORKER_ZONE", "Worker Zone", "World bounding box where the worker often stands (an empty: its location)"),
+    ("ROBOT", "Robot", "Root of an imported URDF robot: its link meshes are hazards"),
+    ("RESULT_CAMERA", "Result Camera", "A camera CamPlace planned (replaced by the next plan)"),
+    ("IMPORTANCE", "Importance Voxels", "CamPlace's importance display of one cycle step (replaced when recomputed)"),
+)
+ROLE_IDS = tuple(r[0] for r in ROLES)
+
+# The free-text values of the old custom property ``camplace_role``.
+LEGACY_ROLES = {"workspace": "WORKSPACE", "hazard": "HAZARD", "static": "STATIC", "mount": "MOUNT_VOLUME",
+                "access_plane": "ACCESS_PLANE", "worker_zone": "WORKER_ZONE", "robot": "ROBOT",
+                "result_camera": "RESULT_CAMERA", "importance": "IMPORTANCE"}
+LEGACY_ROLE = "camplace_role"
+
+
+def _optimizer_items():
+    items = []
+    for name, opt in builtin_optimizers().items():
+        doc = (type(opt).__doc__ or name).strip().splitlines()[0]
+        items.append((name, name, doc))
+    return tuple(items)
+
+
+OPTIMIZERS = _optimizer_items()
+
+CAMERA_PRESETS = (
+    ("d435-depth", "D435 Depth", "Intel RealSense D435 depth stream: 87° × 58°, 640 × 480, 0.105–10 m"),
+    ("d435-rgb", "D435 RGB", "Intel RealSense D435 colour stream: 69° × 42°, 1280 × 720, 0.105–10 m"),
+    ("custom", "Custom", "Fields of view, resolution and depth range given below"),
+)
+
+
+def _length(name, description, default, **kw):
+    return FloatProperty(name=name, description=description, default=default, subtype="DISTANCE", unit="LENGTH",
+                         precision=3, step=1, **kw)
+
+
+class CamPlaceResult(bpy.types.PropertyGroup):
+    """One planned (or evaluated) camera: its object's name, marginal gain and cumulative coverage."""
+
+    camera: StringProperty(name="Camera", description="Name of the camera object")
+    gain: FloatProperty(name="Gain", description="Fraction of the total importance this camera adds", subtype="FACTOR")
+    coverage: FloatProperty(name="Coverage", description="Cumulative coverage c_rel after this camera", subtype="FACTOR")
+    matrix: FloatVectorProperty(name="Matrix", size=16, description="The camera's world matrix when the result was "
+                                "computed (row-major): a camera moved since is marked stale")
+
+
+class CamPlaceJointValue(bpy.types.PropertyGroup):
+    """One joint value of a waypoint (``name`` = the URDF joint name)."""
+
+    value: FloatProperty(name="Value", description="Joint value in degrees")
+
+
+class CamPlaceWaypoint(bpy.types.PropertyGroup):
+    """A stored robot configuration at a frame (CamPlace ▸ Robot ▸ Add Waypoint)."""
+
+    robot: StringProperty(name="Robot", description="Name of the robot root empty")
+    frame: IntProperty(name="Frame")
+    joints: CollectionProperty(type=CamPlaceJointValue)
+
+
+class CamPlaceFunction(bpy.types.PropertyGroup):
+    """A further classification function of eq. 4, by its name in the core's registry."""
+
+    name: StringProperty(name="Function", description="Registered classification function, e.g. impact_energy",
+                         default="impact_energy")
+    weight: FloatProperty(name="Weight", description="w_i of eq. 4", default=1.0, min=0.0)
+    params: StringProperty(name="Parameters", description='JSON object of the function\'s parameters, e.g. {"l_max": 0.3}',
+                           default="{}")
+
+
+class CamPlaceSettings(bpy.types.PropertyGroup):
+    """Planner settings of one scene (``bpy.context.scene.camplace``)."""
+
+    voxel_size: _length("Voxel Size", "Edge length of the voxels of the importance map", 0.05, min=0.005, soft_max=0.5)
+    steps: IntProperty(name="Steps", description="Samples of the work cycle between the scene's start and end frame",
+                       default=24, min=1, soft_max=200)
+    l_d: _length("L^d", "Distance threshold of the position classification (eq. 1)", 0.2, min=1e-4)
+    l_v: _length("L^v", "Distance threshold of the velocity classification (eq. 2)", 0.4, min=1e-4)
+    w_d: FloatProperty(name="w_d", description="Weight of the position classification", default=1.0, min=0.0)
+    w_v: FloatProperty(name="w_v", description="Weight of the velocity classification", default=1.0, min=0.0)
+    access_l_max: _length("Access l_max", "Default reach of access planes and worker zones (weight 0 beyond); an "
+                          "object's own l_max (CamPlace tab) overrides it", 1.5, min=1e-4)
+    camera_preset: EnumProperty(name="Camera", items=CAMERA_PRESETS, default="d435-depth")
+    hfov: FloatProperty(name="Horizontal FOV", subtype="ANGLE", default=math.radians(87.0),
+                        min=math.radians(1.0), max=math.radians(179.0))
+    vfov: FloatProperty(name="Vertical FOV", subtype="ANGLE", default=math.radians(58.0),
+                        min=math.radians(1.0), max=math.radians(179.0))
+    width: IntProperty(name="Width", description="Horizontal resolution (pixels)", default=640, min=1)
+    height: IntProperty(name="Height", description="Vertical resolution (pixels)", default=480, min=1)
+    near: _length("Near", "Minimum measured depth", 0.105, min=0.0)
+    far: _length("Far", "Maximum measured depth", 10.0, min=1e-3)
+    candidate_spacing: _length("Candidate Spacing", "Default spacing of candidate positions in mount volumes (an "
+                               "object's own spacing (CamPlace tab) overrides it)", 0.05, min=1e-3)
+    max_cameras: IntProperty(name="Max Cameras", description="Largest number of cameras the planner may place",
+                             default=3, min=1, soft_max=16, max=64)
+    target_coverage: FloatProperty(name="Target Coverage", description="Stop once this fraction of importance is seen",
+                                   default=0.999, min=0.001, max=1.0, subtype="FACTOR", precision=3)
+    functions: CollectionProperty(type=CamPlaceFunction)
+    memory_limit_gb: FloatProperty(name="Memory Limit (GB)", description="A plan that would need more memory (GB) refuses "
+                                   "with the estimate instead of running", default=8.0, min=0.001, soft_max=64.0, precision=3)
+    threads: IntProperty(name="Threads", description="Worker threads for the sight lines (0: one per CPU core)",
+                         default=0, min=0, soft_max=64)
+    visibility: EnumProperty(name="Visibility", items=(
+        ("embree", "Embree", "Fast sight-line table against the real meshes (default)"),
+        ("voxel", "Voxel", "Fast sight-line table against obstacle voxels, the paper's obstacle model"),
+        ("paper", "Paper", "Per-pixel traversal of the paper (slow reference)")), default="embree")
+    optimizer: EnumProperty(name="Optimizer", items=OPTIMIZERS, default=OPTIMIZERS[0][0],
+                            description="How the planner chooses cameras among the candidates")
+    time_offset: FloatProperty(name="Time Offset", description="Time (s) of the cycle's first frame (import-cell "
+                               "sets it to the cell's first sample time)", default=0.0, unit="TIME_ABSOLUTE")
+    cell_name: StringProperty(name="Cell Name", description="Name of the cell in result files (empty: the .blend's name)")
+    results: CollectionProperty(type=CamPlaceResult)
+    coverage: FloatProperty(name="Coverage", description="Coverage c_rel of the last plan",
+                            subtype="FACTOR", default=0.0)
+    result_kind: StringProperty(name="Result", description="'plan' once a plan was made (empty: none yet)")
+    plan_signature: StringProperty(name="Plan Cell", description="The cell the plan was computed for (stale check)")
+    plan_message: StringProperty(name="Plan Message", description="Why the last Plan found no camera (the earlier "
+                                 "result was kept); empty after a plan with cameras")
+    evaluation: CollectionProperty(type=CamPlaceResult)
+    evaluation_coverage: FloatProperty(name="Evaluation Coverage", description="Coverage c_rel of the last evaluation "
+                                       "of selected cameras", subtype="FACTOR", default=0.0)
+    evaluation_signature: StringProperty(name="Evaluation Cell", description="The cell the evaluation was computed for")
+    waypoints: CollectionProperty(type=CamPlaceWaypoint)
+    live_coverage: BoolProperty(name="Live Coverage", default=False,
+                                description="Update the planned cameras' coverage and the covered voxels while a "
+                                "camera is moved (uses the last plan's state kept in memory)")
+
+
+class CamPlaceObjectSettings(bpy.types.PropertyGroup):
+    """An object's part in the cell (``obj.camplace``)."""
+
+    role: EnumProperty(name="CamPlace Role", items=ROLES, default="NONE",
+                       description="What this object is in the CamPlace cell")
+    spacing: _length("Spacing", "Mount volume: spacing of its candidate positions (0: the scene's Candidate Spacing)",
+                     0.0, min=0.0)
+    l_max: _length("l_max", "Access plane / worker zone: reach of its weight (0: the scene's Access l_max)", 0.0, min=0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# add-on preferences: where robot descriptions are found
+
+ROS_VAR = "ROS_PACKAGE_PATH"
+_ENV_AT_REGISTER = {}
+
+
+def _folders(text: str) -> list:
+    return [p.strip() for p in text.replace("\n", os.pathsep).split(os.pathsep) if p.strip()]
+
+
+def example_robot_data(extra=()) -> list:
+    """Folders ``.../share`` holding ``example-robot-data`` (pip's ``cmeel.prefix/share``) in
+    Blender's own Python (bundled and user site-packages, ``sys.path``) and in ``extra`` folders."""
+    roots = list(extra) + list(site.getsitepackages()) + [site.getusersitepackages()] + list(sys.path)
+    found = []
+    for root in roots:
+        for share in (os.path.join(root, "cmeel.prefix", "share"), root, os.path.join(root, "share")):
+            if os.path.isdir(os.path.join(share, "example-robot-data")) and share not in found:
+                found.append(share)
+    return found
+
+
+def search_roots(paths_text: str) -> list:
+    """The package roots a ``package://`` URI is looked up in: each preference folder (and its
+    ``cmeel.prefix/share`` when it is a site-packages folder), then every example-robot-data found."""
+    roots = []
+    for folder in _folders(paths_text):
+        folder = os.path.expanduser(folder)
+        for root in (folder, os.path.join(folder, "cmeel.prefix", "share")):
+            if os.path.isdir(root) and root not in roots:
+                roots.append(root)
+    for share in example_robot_data(_folders(paths_text)):
+        if share not in roots:
+            roots.append(share)
+    return roots
+
+
+def apply_search_paths(paths_text: str) -> None:
+    """Put :func:`search_roots` in front of the ``ROS_PACKAGE_PATH`` Blender was started with (the
+    core resolves ``package://`` through it), so nobody has to set it before starting Blender."""
+    original = _ENV_AT_REGISTER.get(ROS_VAR)
+    parts = search_roots(paths_text) + ([original] if original else [])
+    if parts:
+        os.environ[ROS_VAR] = os.pathsep.join(parts)
+    else:
+        os.environ.pop(ROS_VAR, None)
+
+
+def addon_preferences(context=None):
+    """This add-on's preferences, or None (e.g. a test that registered the classes by hand)."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(CamPlacePreferences.bl_idname)
+    return addon.preferences if addon is not None else None
+
+
+def _paths_changed(self, context):
+    apply_search_paths(self.robot_paths)
+
+
+class CamPlacePreferences(bpy.types.AddonPreferences):
+    """Edit ▸ Preferences ▸ Add-ons ▸ CamPlace."""
+
+    # the extension's package (bl_ext.<repository>.camplace), the parent of this module's package
+    bl_idname = __package__.rpartition(".")[0]
+
+    robot_paths: StringProperty(
+        name="Robot Description Folders", subtype="NONE", update=_paths_changed,
+        description="Folders where package:// meshes of URDF files are looked up (separated by "
+        f"'{os.pathsep}'): ROS package folders, or the site-packages of a Python with example-robot-data")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "robot_paths")
+        found = example_robot_data(_folders(self.robot_paths))
+        if found:
+            for share in found:
+                layout.label(text=f"example-robot-data: {share}", icon="CHECKMARK")
+        else:
+            layout.label(text="example-robot-data not found: pip install it into Blender's Python, or add the",
+                         icon="INFO")
+            layout.label(text="site-packages folder of a Python that has it above")
+
+
+CLASSES = (CamPlaceResult, CamPlaceJointValue, CamPlaceWaypoint, CamPlaceFunction, CamPlaceSettings,
+           CamPlaceObjectSettings, CamPlacePreferences)
+
+
+def set_role(obj, role: str) -> None:
+    """Give ``obj`` a role (an identifier of :data:`ROLES`), dropping an old free-text one."""
+    obj.camplace.role = role
+    if LEGACY_ROLE in obj.keys():
+        del obj[LEGACY_ROLE]
+
+
+def migrate_legacy(data=None) -> list:
+    """Move the custom properties of files saved by older CamPlace versions into the property
+    groups; returns "object 'X': camplace_role = 'y'" for each role text that is no role (kept)."""
+    data = data or bpy.data
+    unknown = []
+    for obj in data.objects:
+        keys = obj.keys()
+        if LEGACY_ROLE in keys:
+            text = str(obj[LEGACY_ROLE])
+            if text in LEGACY_ROLES:
+                set_role(obj, LEGACY_ROLES[text])
+            else:
+                unknown.append(f"object {obj.name!r}: {LEGACY_ROLE} = {text!r}")
+        for old, new in (("camplace_spacing", "spacing"), ("camplace_l_max", "l_max")):
+            if old in keys:
+                setattr(obj.camplace, new, float(obj[old]))
+                del obj[old]
+    for scene in data.scenes:
+        keys = scene.keys()
+        if "camplace_time_offset" in keys:
+            scene.camplace.time_offset = float(scene["camplace_time_offset"])
+            del scene["camplace_time_offset"]
+        if "camplace_cell_name" in keys:
+            scene.camplace.cell_name = str(scene["camplace_cell_name"])
+            del scene["camplace_cell_name"]
+    return unknown
+
+
+@persistent
+def _migrate_on_load(*_args):
+    for problem in migrate_legacy():
+        print(f"CamPlace: {problem} is not a CamPlace role ({', '.join(sorted(LEGACY_ROLES))}); "
+              "set the object's role in the CamPlace tab")
+
+
+def register_extra() -> None:
+    bpy.types.Scene.camplace = PointerProperty(type=CamPlaceSettings)
+    bpy.types.Object.camplace = PointerProperty(type=CamPlaceObjectSettings)
+    bpy.app.handlers.load_post.append(_migrate_on_load)
+    _ENV_AT_REGISTER[ROS_VAR] = os.environ.get(ROS_VAR)
+    prefs = addon_preferences()
+    apply_search_paths(prefs.robot_paths if prefs is not None else "")
+
+
+def unregister_extra() -> None:
+    if _migrate_on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_migrate_on_load)
+    if ROS_VAR in _ENV_AT_REGISTER:
+        original = _ENV_AT_REGISTER.pop(ROS_VAR)
+        if original is None:
+            os.environ.pop(ROS_VAR, None)
+        else:
+            os.environ[ROS_VAR] = original
+    del bpy.types.Object.camplace
+    del bpy.types.Scene.camplace

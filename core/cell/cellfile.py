@@ -1,0 +1,568 @@
+"""Reading ``cell.toml`` files: :func:`parse_cell` (validated values only) and
+:func:`build_workcell` (meshes, URDF, forward kinematics) into a :class:`~core.cell.workcell.Workcell`.
+
+The format is documented key by key in ``docs/cell_format.md`` and in the commented sample
+``sample_scenes/ur3_cell/cell.toml``. Unknown keys are errors: a typo must never be ignored.
+Paths are relative to the cell file. Every refusal is a :class:`CellError` naming the key;
+the sizes of what will be allocated (grid, cycle, candidates) are checked arithmetically in
+:mod:`core.budget` before anything is allocated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import budget
+from ..errors import CellError
+from ..geometry.grid import Grid
+from ..geometry.transforms import apply, pose_matrix
+from ..importance import builtin_registry, check_params, support_radius
+from ..progress import report
+from .camera import PRESETS, CameraModel, camera_model
+from .robot import (
+    RobotSpec,
+    ToolSpec,
+    check_part_sizes,
+    cycle_times,
+    place_parts,
+    read_mesh,
+    resolve_uri,
+    robot_parts,
+)
+from .workcell import (
+    VISIBILITY_METHODS,
+    AccessPlane,
+    ClassificationTerm,
+    ImportanceParams,
+    MountVolume,
+    PlannerSettings,
+    TriMesh,
+    Workcell,
+    WorkerZone,
+    validate_planner,
+    validate_workcell,
+)
+
+#: Largest |coordinate| (m) a position in a cell file may have: a work cell spans metres, and
+#: beyond this the geometry arithmetic (squares of distances, FK products) loses all precision.
+MAX_COORDINATE = 1.0e6
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class _Table:
+    """A TOML table read key by key; :meth:`done` rejects whatever was not read."""
+
+    def __init__(self, data, where: str):
+        if not isinstance(data, dict):
+            raise CellError(f"{where or 'top level'} = {_short(data)}: expected a table ([{where}] or {{ key = value }}), "
+                            f"got {type(data).__name__}")
+        self.data, self.where, self.used = data, where, set()
+
+    def _k(self, key) -> str:
+        """The dotted name of ``key`` for messages: ``robot.step``, or ``name`` at the top level."""
+        return f"{self.where}.{key}" if self.where else key
+
+    def _get(self, key, default, required):
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise CellError(f"{self._k(key)}: missing; add it to the cell file")
+            return default
+        return self.data[key]
+
+    def number(self, key, default=None, required=False, positive=False, minimum=None):
+        value = self._get(key, default, required)
+        if value is None:
+            return None
+        if not _real(value):
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a finite number")
+        if positive and value <= 0:
+            raise CellError(f"{self._k(key)} = {value}: must be > 0")
+        if minimum is not None and value < minimum:
+            raise CellError(f"{self._k(key)} = {value}: must be >= {minimum}")
+        return float(value)
+
+    def integer(self, key, default=None, required=False, minimum=None):
+        value = self._get(key, default, required)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a whole number")
+        if minimum is not None and value < minimum:
+            raise CellError(f"{self._k(key)} = {value}: must be >= {minimum}")
+        return int(value)
+
+    def string(self, key, default=None, required=False, choices=None, nonempty=False):
+        value = self._get(key, default, required)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a string")
+        if choices and value not in choices:
+            raise CellError(f"{self._k(key)} = {_short(value)}: use one of {list(choices)}")
+        if nonempty and not value.strip():
+            raise CellError(f"{self._k(key)} = {value!r}: must not be empty")
+        return value
+
+    def vector(self, key, default=None, required=False, length=3, bound=MAX_COORDINATE):
+        """A list of ``length`` finite numbers, each within ±``bound``."""
+        if key not in self.data:
+            self._get(key, default, required)
+            return default
+        value = self._get(key, default, required)
+        if not isinstance(value, list) or len(value) != length or not all(_real(v) for v in value):
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a list of {length} finite numbers")
+        if bound is not None and any(abs(v) > bound for v in value):
+            raise CellError(f"{self._k(key)} = {_short(value)}: values beyond ±{bound:g} are not plausible for a work cell; "
+                            f"check the units (metres, degrees)")
+        return tuple(float(v) for v in value)
+
+    def strings(self, key, default=()):
+        value = self._get(key, default, False)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+            raise CellError(f"{self._k(key)} = {_short(value)}: must be a list of non-empty strings")
+        return tuple(value)
+
+    def table(self, key, required=False):
+        value = self._get(key, None, required)
+        return None if value is None else _Table(value, f"{self._k(key)}" if self.where else key)
+
+    def tables(self, key):
+        value = self._get(key, [], False)
+        prefix = f"{self._k(key)}" if self.where else key
+        if not isinstance(value, list):
+            raise CellError(f"{prefix} = {_short(value)}: must be an array of tables ([[{prefix}]])")
+        return [_Table(v, f"{prefix}[{i}]") for i, v in enumerate(value)]
+
+    def raw(self, key, default=None):
+        return self._get(key, default, False)
+
+    def done(self):
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            where = self.where or "top level"
+            raise CellError(f"{where}: unknown key(s) {_short(unknown)}; check the spelling (allowed: {sorted(self.used)})")
+
+
+def _short(value, limit: int = 80) -> str:
+    """``repr`` of a value for a one-line message, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file; CellError naming the file and line when it is missing or malformed."""
+    if path.is_dir():
+        raise CellError(f"{path}: is a folder, not a cell file; give the path to a cell.toml")
+    if not path.is_file():
+        raise CellError(f"{path}: no such cell file; give the path to a cell.toml")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CellError(f"{path}: cannot be read ({exc.strerror or exc}); check its permissions") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CellError(f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+                        f"save the cell file as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CellError(f"{path}: malformed TOML ({' '.join(str(exc).split())}); fix the syntax there") from None
+
+
+@dataclass(frozen=True)
+class StaticSpec:
+    """A static obstacle as read from the file: a ``box`` (world ``min``/``max``) or a ``mesh``
+    (``file`` relative to the cell file, ``scale``, ``position`` m, ``rpy`` rad)."""
+
+    name: str
+    shape: str
+    min: tuple = ()
+    max: tuple = ()
+    file: str = ""
+    scale: float = 1.0
+    position: tuple = (0.0, 0.0, 0.0)
+    rpy: tuple = (0.0, 0.0, 0.0)
+    where: str = "static"
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """Everything a cell file says, validated, and nothing computed: no mesh read, no URDF
+    loaded, no forward kinematics (:func:`build_workcell` does those)."""
+
+    name: str
+    source: str                 # absolute path of the cell file
+    grid: Grid
+    robot: RobotSpec
+    static: tuple               # StaticSpec
+    mount_volumes: tuple        # MountVolume
+    access_planes: tuple        # AccessPlane
+    worker_zones: tuple         # WorkerZone
+    camera: CameraModel
+    importance: ImportanceParams
+    planner: PlannerSettings
+
+    @property
+    def base_dir(self) -> Path:
+        """The folder relative paths in the file start from."""
+        return Path(self.source).parent
+
+    @property
+    def steps(self) -> int:
+        """Samples of the work cycle, T = round(period / step)."""
+        return budget.cycle_steps(self.robot.period, self.robot.step)
+
+
+def _box_mesh(name, lo, hi) -> TriMesh:
+    import trimesh
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if np.any(hi <= lo):
+        raise CellError(f"static {name!r}: max {hi.tolist()} must exceed min {lo.tolist()} on every axis")
+    box = trimesh.creation.box(extents=hi - lo)
+    box.apply_translation((lo + hi) / 2)
+    return TriMesh(name, np.asarray(box.vertices, float), np.asarray(box.faces, np.int64))
+
+
+def _static(t: _Table) -> StaticSpec:
+    name = t.string("name", required=True, nonempty=True)
+    shape = t.string("shape", "box", choices=("box", "mesh"))
+    if shape == "box":
+        lo, hi = t.vector("min", required=True), t.vector("max", required=True)
+        if any(h <= l for l, h in zip(lo, hi)):
+            raise CellError(f"{t.where} ({name!r}): max {list(hi)} must exceed min {list(lo)} on every axis; swap or fix the corners")
+        spec = StaticSpec(name, shape, min=lo, max=hi, where=t.where)
+    else:
+        spec = StaticSpec(name, shape, file=t.string("file", required=True, nonempty=True),
+                          scale=t.number("scale", 1.0, positive=True),
+                          position=t.vector("position", (0.0, 0.0, 0.0)),
+                          rpy=tuple(math.radians(v) for v in t.vector("rpy_deg", (0.0, 0.0, 0.0))), where=t.where)
+        if spec.scale > MAX_COORDINATE:
+            raise CellError(f"{t.where}.scale = {spec.scale:g}: not plausible; check the units")
+    t.done()
+    return spec
+
+
+def _static_mesh(spec: StaticSpec, base: Path) -> TriMesh:
+    if spec.shape == "box":
+        return _box_mesh(spec.name, spec.min, spec.max)
+    tm = read_mesh(spec.file, base, f"{spec.where}.file")
+    tm.apply_scale(spec.scale)
+    matrix = pose_matrix(spec.position, spec.rpy)
+    return TriMesh(spec.name, apply(matrix, np.asarray(tm.vertices, float)), np.asarray(tm.faces, np.int64))
+
+
+def _tool(tt: _Table) -> ToolSpec:
+    name = tt.string("name", required=True, nonempty=True)
+    link = tt.string("link", required=True, nonempty=True)
+    shape = tt.string("shape", required=True, choices=("box", "cylinder", "mesh"))
+    size = tt.vector("size", (), bound=1e3)
+    radius = tt.number("radius", 0.0, minimum=0.0)
+    length = tt.number("length", 0.0, minimum=0.0)
+    file = tt.string("file", "")
+    scale = tt.number("scale", 1.0, positive=True)
+    if shape == "box" and (len(size) != 3 or min(size) <= 0):
+        raise CellError(f"{tt.where}.size = {list(size)}: a box tool needs size = [x, y, z], each > 0 m")
+    if shape == "cylinder" and (radius <= 0 or length <= 0 or radius > 1e3 or length > 1e3):
+        raise CellError(f"{tt.where}: a cylinder tool needs radius and length > 0 m (got {radius:g}, {length:g})")
+    if shape == "mesh" and not file.strip():
+        raise CellError(f"{tt.where}.file: missing; a mesh tool needs the path of an STL/OBJ file")
+    if scale > MAX_COORDINATE:
+        raise CellError(f"{tt.where}.scale = {scale:g}: not plausible; check the units")
+    tool = ToolSpec(name=name, link=link, shape=shape, size=size, radius=radius, length=length, file=file, scale=scale,
+                    position=tt.vector("position", (0.0, 0.0, 0.0)),
+                    rpy=tuple(math.radians(v) for v in tt.vector("rpy_deg", (0.0, 0.0, 0.0))))
+    tt.done()
+    return tool
+
+
+def _robot(t: _Table) -> RobotSpec:
+    urdf = t.string("urdf", required=True, nonempty=True)
+    joints = t.strings("joints")
+    duplicates = sorted({j for j in joints if joints.count(j) > 1})
+    if duplicates:
+        raise CellError(f"{t.where}.joints: {duplicates} listed more than once; name each joint once")
+    waypoints = t.tables("waypoints")
+    if not waypoints:
+        raise CellError(f"{t.where}.waypoints: missing; give at least one [[robot.waypoints]] with time and joints_deg")
+    times, values, labels = [], [], []
+    for w in waypoints:
+        labels.append(w.string("label", ""))
+        times.append(w.number("time", required=True, minimum=0.0))
+        q = w.raw("joints_deg")
+        if q is None:
+            raise CellError(f"{w.where}.joints_deg: missing; give one value per joint (degrees)")
+        if not isinstance(q, list) or not q or not all(_real(v) for v in q):
+            raise CellError(f"{w.where}.joints_deg = {_short(q)}: must be a non-empty list of finite numbers (degrees; "
+                            f"no nan/inf)")
+        if any(abs(v) > 1e6 for v in q):
+            raise CellError(f"{w.where}.joints_deg = {_short(q)}: values beyond ±1e6° are not plausible; check the units")
+        if joints and len(q) != len(joints):
+            raise CellError(f"{w.where}.joints_deg: {len(q)} values for the {len(joints)} joints of robot.joints "
+                            f"{list(joints)}; give one value per joint")
+        values.append(tuple(math.radians(v) for v in q))
+        w.done()
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise CellError(f"{t.where}.waypoints: times {times} must strictly increase")
+    tools = tuple(_tool(tt) for tt in t.tables("tools"))
+    names = [tool.name for tool in tools]
+    if len(set(names)) != len(names):
+        raise CellError(f"{t.where}.tools: tool names {names} must be unique")
+    step = t.number("step", required=True, positive=True)
+    span = times[-1] - times[0]
+    period = t.number("period", None, positive=True)
+    if period is None:
+        if span <= 0:
+            raise CellError(f"{t.where}.period: missing; with a single waypoint give the cycle length period = <s>")
+        period = span
+    if period < span - 1e-9:
+        raise CellError(f"{t.where}.period = {period:g} s is shorter than the waypoints' span ({span:g} s); make it longer")
+    if (period <= span + 1e-9 and len(values) > 1 and len(values[-1]) == len(values[0])
+            and not np.allclose(values[-1], values[0])):
+        raise CellError(f"{t.where}.period equals the waypoints' span but the last waypoint differs from the first: "
+                        f"the robot would jump; lengthen the period so it can move back")
+    budget.cycle_steps(period, step, t.where)
+    spec = RobotSpec(
+        urdf=urdf,
+        base_position=t.vector("base_position", (0.0, 0.0, 0.0)),
+        base_rpy=tuple(math.radians(v) for v in t.vector("base_rpy_deg", (0.0, 0.0, 0.0))),
+        joints=joints, waypoint_times=tuple(times), waypoints=tuple(values), labels=tuple(labels),
+        period=period, step=step, geometry=t.string("geometry", "collision", choices=("collision", "visual")),
+        tools=tools)
+    t.done()
+    return spec
+
+
+def _camera(cam_t: _Table | None) -> CameraModel:
+    if cam_t is None:
+        return camera_model("d435-depth")
+    model_name = cam_t.string("model", "d435-depth", choices=sorted(PRESETS) + ["custom"])
+    values = {}
+    for key in ("hfov_deg", "vfov_deg"):
+        if key in cam_t.data:
+            values[key] = cam_t.number(key)
+            if not 0.0 < values[key] < 180.0:
+                raise CellError(f"{cam_t.where}.{key} = {values[key]:g}: must be between 0 and 180 degrees (exclusive)")
+    for key in ("width", "height"):
+        if key in cam_t.data:
+            values[key] = cam_t.integer(key, minimum=1)
+            if values[key] > 100_000:
+                raise CellError(f"{cam_t.where}.{key} = {values[key]}: must be at most 100000 pixels")
+    if "near" in cam_t.data:
+        values["near"] = cam_t.number("near", minimum=0.0)
+    if "far" in cam_t.data:
+        values["far"] = cam_t.number("far", positive=True)
+    cam_t.done()
+    return camera_model(model_name, **values)
+
+
+def _importance(imp_t: _Table | None, registry: dict) -> ImportanceParams:
+    if imp_t is None:
+        return ImportanceParams()
+    extra = []
+    for f in imp_t.tables("functions"):
+        name = f.string("name", required=True, nonempty=True)
+        weight = f.number("weight", 1.0, minimum=0.0)
+        params = f.raw("params", {})
+        if not isinstance(params, dict):
+            raise CellError(f"{f.where}.params = {_short(params)}: must be a table of parameters, e.g. params = {{ l_max = 0.3 }}")
+        check_params(registry, name, params, f.where)
+        extra.append(ClassificationTerm(name, weight, tuple(sorted((k, float(v)) for k, v in params.items()))))
+        f.done()
+    importance = ImportanceParams(imp_t.number("l_d", 0.2, positive=True), imp_t.number("l_v", 0.4, positive=True),
+                                  imp_t.number("w_d", 1.0, minimum=0.0), imp_t.number("w_v", 1.0, minimum=0.0), tuple(extra))
+    imp_t.done()
+    return importance
+
+
+def _planner(planner_t: _Table | None, overrides: dict | None) -> PlannerSettings:
+    kwargs = {}
+    if planner_t is not None:
+        kwargs = {
+            "candidate_spacing": planner_t.number("candidate_spacing", 0.05, positive=True),
+            "max_cameras": planner_t.integer("max_cameras", 3, minimum=1),
+            "target_coverage": planner_t.number("target_coverage", 0.999),
+            "visibility": planner_t.string("visibility", "embree", choices=VISIBILITY_METHODS),
+            "memory_limit_gb": planner_t.number("memory_limit_gb", 8.0, positive=True),
+            "threads": planner_t.integer("threads", 0, minimum=0),
+        }
+        planner_t.done()
+    from_file = validate_planner(PlannerSettings(**kwargs), "planner")
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    unknown = sorted(set(given) - set(PlannerSettings.__dataclass_fields__))
+    if unknown:
+        raise CellError(f"overrides {unknown} are not planner settings; allowed: {sorted(PlannerSettings.__dataclass_fields__)}")
+    if not given:
+        return from_file
+    try:
+        return validate_planner(PlannerSettings(**{**kwargs, **given}), "planner")
+    except CellError as exc:
+        raise CellError(f"{exc} (this value came from an override such as a command-line option)") from None
+
+
+def parse_cell_data(data: dict, path, overrides: dict | None = None, registry: dict | None = None) -> CellSpec:
+    """:func:`parse_cell` of an already-read TOML document (``path`` names it and anchors paths)."""
+    path = Path(path).resolve()
+    registry = registry or builtin_registry()
+    top = _Table(data, "")
+    name = top.string("name", path.parent.name)
+    g = top.table("grid", required=True)
+    grid = Grid.from_bounds(g.vector("min", required=True), g.vector("max", required=True),
+                            g.number("voxel_size", required=True, positive=True))
+    g.done()
+    planner = _planner(top.table("planner"), overrides)
+    camera = _camera(top.table("camera"))
+    importance = _importance(top.table("importance"), registry)
+
+    mounts = []
+    for m in top.tables("mount_volumes"):
+        vol = MountVolume(m.string("name", required=True, nonempty=True), m.vector("min", required=True),
+                          m.vector("max", required=True), m.number("spacing", planner.candidate_spacing, positive=True))
+        if any(h < l for l, h in zip(vol.min, vol.max)):
+            raise CellError(f"{m.where} ({vol.name!r}): max {list(vol.max)} is below min {list(vol.min)} on some axis; "
+                            f"the box is empty — swap or fix the corners")
+        m.done()
+        mounts.append(vol)
+    if not mounts:
+        raise CellError("mount_volumes: missing; add at least one [[mount_volumes]] box where cameras may be mounted")
+    planes = []
+    for a in top.tables("access_planes"):
+        plane = AccessPlane(a.string("name", required=True, nonempty=True), a.vector("point", required=True),
+                            a.vector("normal", required=True), a.number("l_max", required=True, positive=True))
+        if math.hypot(*plane.normal) < 1e-12:
+            raise CellError(f"{a.where}.normal = {list(plane.normal)}: is zero; give the plane's direction, e.g. [0, 1, 0]")
+        a.done()
+        planes.append(plane)
+    zones = []
+    for z in top.tables("worker_zones"):
+        point = z.vector("point", None)
+        lo = z.vector("min", point) if point is None else point
+        hi = z.vector("max", point) if point is None else point
+        if lo is None or hi is None:
+            raise CellError(f"{z.where}: give either point = [x, y, z] or min and max")
+        zone = WorkerZone(z.string("name", required=True, nonempty=True), lo, hi, z.number("l_max", required=True, positive=True))
+        if any(h < l for l, h in zip(lo, hi)):
+            raise CellError(f"{z.where} ({zone.name!r}): max {list(hi)} is below min {list(lo)} on some axis; swap or fix the corners")
+        z.done()
+        zones.append(zone)
+    static = tuple(_static(s) for s in top.tables("static"))
+    robot = _robot(top.table("robot", required=True))
+    top.done()
+
+    spec = CellSpec(name=name, source=str(path), grid=grid, robot=robot, static=static, mount_volumes=tuple(mounts),
+                    access_planes=tuple(planes), worker_zones=tuple(zones), camera=camera, importance=importance,
+                    planner=planner)
+    # Sizes, from counts only: refused here, before anything is allocated.
+    budget.check_dense_counts(grid.shape, grid.voxel_size, spec.steps, support_radius(importance, registry),
+                              planner.memory_limit_gb)
+    budget.check_candidates(spec.mount_volumes, planner.memory_limit_gb)
+    return spec
+
+
+def parse_cell(path, overrides: dict | None = None, registry: dict | None = None) -> CellSpec:
+    """Read and validate a cell file into a :class:`CellSpec`: no mesh, URDF or FK.
+
+    ``overrides`` replaces planner settings (keys of :class:`PlannerSettings`), e.g. from the CLI;
+    ``registry`` (default :func:`core.importance.builtin_registry`) declares the classification
+    functions ``[[importance.functions]]`` may name. Raises :class:`CellError` naming the key.
+    """
+    path = Path(path).resolve()
+    return parse_cell_data(read_toml(path), path, overrides, registry)
+
+
+def _meshes_key(spec: CellSpec, times: np.ndarray) -> str:
+    """What a cell's meshes depend on besides the contents of their files (checked apart)."""
+    from .. import __version__
+    from ..io.cache import MESHES_FORMAT
+    from .robot import resolve_uri
+
+    h = hashlib.sha256(f"{MESHES_FORMAT}|{__version__}|{spec.base_dir}|".encode())
+    h.update(repr((spec.robot, spec.static, str(resolve_uri(spec.robot.urdf, spec.base_dir)))).encode())
+    h.update(np.asarray(times, float).tobytes())
+    return h.hexdigest()[:32]
+
+
+def _read_meshes(spec: CellSpec, times: np.ndarray, progress=None):
+    """(static TriMeshes, robot parts, files read) from the cell's files."""
+    base = spec.base_dir
+    total = len(spec.static) + 1
+    static, files = [], []
+    for i, s in enumerate(spec.static):
+        report(progress, "reading cell", i, total)
+        static.append(_static_mesh(s, base))
+        if s.shape == "mesh":
+            files.append(resolve_uri(s.file, base))
+    report(progress, "reading cell", len(spec.static), total)
+    parts = robot_parts(spec.robot, times, base, spec.planner.memory_limit_gb, files)
+    return static, parts, files
+
+
+def _mesh_arrays(static, parts) -> dict:
+    out = {"static_count": np.array(len(static)), "part_count": np.array(len(parts))}
+    for j, m in enumerate(static):
+        out.update({f"static{j}_name": np.array(m.name), f"static{j}_vertices": m.vertices, f"static{j}_faces": m.faces})
+    for i, (name, transforms, verts, faces) in enumerate(parts):
+        out.update({f"part{i}_name": np.array(name), f"part{i}_transforms": transforms, f"part{i}_vertices": verts,
+                    f"part{i}_faces": faces})
+    return out
+
+
+def _meshes_from_arrays(z: dict):
+    static = [TriMesh(str(z[f"static{j}_name"]), z[f"static{j}_vertices"], z[f"static{j}_faces"])
+              for j in range(int(z["static_count"]))]
+    parts = [(str(z[f"part{i}_name"]), z[f"part{i}_transforms"], z[f"part{i}_vertices"], z[f"part{i}_faces"])
+             for i in range(int(z["part_count"]))]
+    return static, parts
+
+
+def build_workcell(spec: CellSpec, progress=None, cache=None) -> Workcell:
+    """Read the meshes, load the URDF, sample the cycle (FK) and validate the :class:`Workcell`.
+
+    The candidate count is checked against the memory limit first (arithmetic only), and the
+    sampled hazard before forward kinematics allocates it. With ``cache`` (a
+    :class:`~camplace.io.cache.DiskCache`) the meshes and the robot's per-step transforms are
+    kept there and reused while the cell's robot, static objects and every file they come
+    from stay the same: reading the UR3's URDF and meshes and its forward kinematics took
+    1.2 s of a 4 s re-plan.
+    """
+    budget.check_candidates(spec.mount_volumes, spec.planner.memory_limit_gb)
+    times = cycle_times(spec.robot)
+    stored = None
+    if cache is not None and hasattr(cache, "get_meshes"):
+        key = _meshes_key(spec, times)
+        stored = cache.get_meshes(key)
+    if stored is not None:
+        static, parts = _meshes_from_arrays(stored)
+        # The memory limit may be lower than when the entry was made.
+        check_part_sizes([verts for _, _, verts, _ in parts], len(times), spec.planner.memory_limit_gb)
+    else:
+        static, parts, files = _read_meshes(spec, times, progress)
+        if cache is not None and hasattr(cache, "put_meshes"):
+            cache.put_meshes(key, _mesh_arrays(static, parts), files)
+    report(progress, "reading cell", 1, 1)
+    cell = Workcell(name=spec.name, grid=spec.grid, times=times, period=spec.robot.period, hazards=place_parts(parts),
+                    static=tuple(static), mount_volumes=spec.mount_volumes, access_planes=spec.access_planes,
+                    worker_zones=spec.worker_zones, camera=spec.camera, importance=spec.importance, planner=spec.planner,
+                    source=spec.source)
+    return validate_workcell(cell)
+
+
+def load_cell(path, overrides: dict | None = None, progress=None, cache=None) -> Workcell:
+    """Read and validate a cell file, load the robot and sample its cycle:
+    ``build_workcell(parse_cell(path, overrides), progress, cache)``.
+
+    ``overrides`` replaces planner settings (keys of :class:`PlannerSettings`), e.g. from the CLI;
+    ``cache`` (a :class:`~camplace.io.cache.DiskCache`) keeps the meshes read (see :func:`build_workcell`).
+    """
+    return build_workcell(parse_cell(path, overrides), progress, cache)

@@ -1,0 +1,251 @@
+"""The Workcell: everything the planner needs, independent of where it came from.
+
+Both front ends build one: :mod:`core.cell.cellfile` from a ``cell.toml`` and the Blender add-on
+from baked per-frame meshes. All lengths are metres, times seconds, world Z up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import CellError
+from ..geometry.grid import Grid
+from .camera import PRESETS, CameraModel
+
+
+@dataclass(frozen=True, eq=False)
+class TriMesh:
+    """A static triangle mesh in world coordinates: vertices (V, 3) m, faces (F, 3) int."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class HazardBody:
+    """Something that moves through the cycle (a robot link, a tool, a moving fixture).
+
+    ``vertices`` (T, V, 3) are world positions at each step; ``faces`` (F, 3) are shared by all
+    steps, so a point given in barycentric coordinates of a face is the same material point
+    at every step — that is what makes per-voxel velocities well defined.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def still(self) -> bool:
+        """Whether the body stands still over the whole cycle (e.g. a robot's base): the same
+        vertices at every step, compared step by step so no (T, V, 3) temporary is made."""
+        return all(np.array_equal(self.vertices[t], self.vertices[0]) for t in range(1, self.steps))
+
+
+@dataclass(frozen=True)
+class MountVolume:
+    """A box (world, m) where cameras may be mounted; candidates lie on a grid of ``spacing``."""
+
+    name: str
+    min: tuple
+    max: tuple
+    spacing: float = 0.05
+
+
+@dataclass(frozen=True)
+class AccessPlane:
+    """Where the worker enters: a plane through ``point`` with ``normal``; weight 0 beyond ``l_max``."""
+
+    name: str
+    point: tuple
+    normal: tuple
+    l_max: float
+
+
+@dataclass(frozen=True)
+class WorkerZone:
+    """A box (a point when min == max) where the worker often stands; weight 0 beyond ``l_max``."""
+
+    name: str
+    min: tuple
+    max: tuple
+    l_max: float
+
+
+@dataclass(frozen=True)
+class ClassificationTerm:
+    """An additional classification function from the registry, with its weight and parameters."""
+
+    name: str
+    weight: float = 1.0
+    params: tuple = ()   # sorted (key, value) pairs so the dataclass stays hashable
+
+    @property
+    def param_dict(self) -> dict:
+        return dict(self.params)
+
+
+@dataclass(frozen=True)
+class ImportanceParams:
+    """Parameters of eqs. 1–5 (Oščádal et al. 2023): thresholds in m, weights unitless."""
+
+    l_d: float = 0.2
+    l_v: float = 0.4
+    w_d: float = 1.0
+    w_v: float = 1.0
+    extra: tuple = ()   # ClassificationTerm
+
+
+VISIBILITY_METHODS = ("embree", "voxel", "paper")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Greedy planner settings. ``target_coverage`` is a fraction 0..1."""
+
+    max_cameras: int = 3
+    target_coverage: float = 0.999
+    visibility: str = "embree"
+    candidate_spacing: float = 0.05
+    memory_limit_gb: float = 8.0
+    threads: int = 0          # 0: one per CPU core
+
+
+@dataclass(frozen=True, eq=False)
+class Workcell:
+    """A collaborative work cell sampled at ``times`` (T,) s over one cycle of ``period`` s."""
+
+    name: str
+    grid: Grid
+    times: np.ndarray
+    period: float
+    hazards: tuple
+    static: tuple = ()
+    mount_volumes: tuple = ()
+    access_planes: tuple = ()
+    worker_zones: tuple = ()
+    camera: CameraModel = PRESETS["d435-depth"]
+    importance: ImportanceParams = ImportanceParams()
+    planner: PlannerSettings = PlannerSettings()
+    source: str = ""
+    notes: tuple = field(default=())   # warnings met while building the cell, shown to the user
+
+    @property
+    def steps(self) -> int:
+        return int(len(self.times))
+
+    @property
+    def dt(self) -> float:
+        return self.period / self.steps
+
+
+def validate_planner(p: PlannerSettings, where: str = "planner") -> PlannerSettings:
+    """Check the planner settings' types and ranges; raise :class:`CellError` naming the key."""
+    def real(v):
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) and math.isfinite(v)
+
+    def whole(v):
+        return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+    if p.visibility not in VISIBILITY_METHODS:
+        raise CellError(f"{where}.visibility = {p.visibility!r}: use one of {list(VISIBILITY_METHODS)}")
+    if not whole(p.max_cameras) or p.max_cameras < 1:
+        raise CellError(f"{where}.max_cameras = {p.max_cameras!r}: must be a whole number >= 1")
+    if not real(p.target_coverage) or not 0.0 < p.target_coverage <= 1.0:
+        raise CellError(f"{where}.target_coverage = {p.target_coverage!r}: must be a fraction in (0, 1]")
+    if not real(p.candidate_spacing) or p.candidate_spacing <= 0:
+        raise CellError(f"{where}.candidate_spacing = {p.candidate_spacing!r}: must be > 0 m")
+    if not real(p.memory_limit_gb) or p.memory_limit_gb <= 0:
+        raise CellError(f"{where}.memory_limit_gb = {p.memory_limit_gb!r}: must be > 0 GB")
+    if not whole(p.threads) or not 0 <= p.threads <= 4096:
+        raise CellError(f"{where}.threads = {p.threads!r}: must be a whole number from 0 (one per core) to 4096")
+    return p
+
+
+def validate_workcell(cell: Workcell) -> Workcell:
+    """Check the invariants every front end relies on; raise :class:`CellError` otherwise.
+
+    The arithmetic checks (planner settings, mount volumes and their candidate count against
+    the memory limit) come first, so they run before anything is computed from the cell.
+    """
+    from ..budget import check_candidates
+
+    validate_planner(cell.planner)
+    if not cell.mount_volumes:
+        raise CellError("the cell has no mount volume; add at least one box where cameras may be mounted")
+    for vol in cell.mount_volumes:
+        if not (_finite(vol.min) and _finite(vol.max)):
+            raise CellError(f"mount volume {vol.name!r}: min {list(vol.min)} / max {list(vol.max)} must be finite (m)")
+        if any(h < l for l, h in zip(vol.min, vol.max)):
+            raise CellError(f"mount volume {vol.name!r}: max {list(vol.max)} is below min {list(vol.min)} on some axis; "
+                            f"the box is empty — swap or fix the corners")
+        gap = float(np.linalg.norm(np.maximum(np.maximum(cell.grid.origin_array - np.asarray(vol.max, float),
+                                                         np.asarray(vol.min, float) - cell.grid.max_corner), 0.0)))
+        if gap > cell.camera.far:
+            raise CellError(f"mount volume {vol.name!r} is {gap:.2f} m from the grid, beyond the camera's far limit "
+                            f"({cell.camera.far} m): no candidate could see anything; move it closer")
+    check_candidates(cell.mount_volumes, cell.planner.memory_limit_gb)
+    t = cell.steps
+    if t < 1:
+        raise CellError("the work cycle has no steps; give a period and a step (> 0)")
+    if not (math.isfinite(cell.period) and cell.period > 0):
+        raise CellError(f"the work cycle's period = {cell.period} must be a finite time > 0 s")
+    if not cell.hazards:
+        raise CellError("the cell has no hazard (robot or moving object); add a robot or mark an object as a hazard")
+    for body in cell.hazards:
+        if body.vertices.ndim != 3 or body.vertices.shape[0] != t or body.vertices.shape[2] != 3:
+            raise CellError(f"hazard {body.name!r}: vertices must be (T={t}, V, 3), got {body.vertices.shape}")
+        if body.faces.ndim != 2 or body.faces.shape[1] != 3 or len(body.faces) == 0:
+            raise CellError(f"hazard {body.name!r}: needs at least one triangle")
+        if body.faces.min() < 0 or body.faces.max() >= body.vertices.shape[1]:
+            raise CellError(f"hazard {body.name!r}: faces index missing vertices")
+        if not np.all(np.isfinite(body.vertices)):
+            raise CellError(f"hazard {body.name!r}: NaN or infinite vertex positions (check the joint values, "
+                            f"base pose and meshes)")
+    for mesh in cell.static:
+        if mesh.faces.ndim != 2 or mesh.faces.shape[1] != 3 or len(mesh.faces) == 0:
+            raise CellError(f"static {mesh.name!r}: needs at least one triangle")
+        if not np.all(np.isfinite(mesh.vertices)):
+            raise CellError(f"static {mesh.name!r}: NaN or infinite vertex positions; check its mesh, position and scale")
+    for plane in cell.access_planes:
+        if not (_finite(plane.point) and _finite(plane.normal) and math.isfinite(plane.l_max)):
+            raise CellError(f"access plane {plane.name!r}: point, normal and l_max must be finite")
+        if plane.l_max <= 0:
+            raise CellError(f"access plane {plane.name!r}: l_max = {plane.l_max} must be > 0 m")
+        norm = float(np.linalg.norm(np.asarray(plane.normal, float)))
+        if not 1e-12 <= norm < math.inf:
+            raise CellError(f"access plane {plane.name!r}: normal {list(plane.normal)} is zero (or overflows); give a direction such as [0, 1, 0]")
+    for zone in cell.worker_zones:
+        if not (_finite(zone.min) and _finite(zone.max) and math.isfinite(zone.l_max)):
+            raise CellError(f"worker zone {zone.name!r}: min, max and l_max must be finite")
+        if zone.l_max <= 0:
+            raise CellError(f"worker zone {zone.name!r}: l_max = {zone.l_max} must be > 0 m")
+        if any(h < l for l, h in zip(zone.min, zone.max)):
+            raise CellError(f"worker zone {zone.name!r}: max {list(zone.max)} is below min {list(zone.min)} on some axis; "
+                            f"swap or fix the corners")
+    imp = cell.importance
+    if not all(math.isfinite(v) for v in (imp.l_d, imp.l_v, imp.w_d, imp.w_v)):
+        raise CellError("importance: l_d, l_v, w_d, w_v must be finite numbers")
+    if imp.l_d <= 0 or imp.l_v <= 0:
+        raise CellError(f"importance: l_d = {imp.l_d}, l_v = {imp.l_v} must both be > 0 m")
+    if imp.w_d < 0 or imp.w_v < 0 or any(term.weight < 0 or not math.isfinite(term.weight) for term in imp.extra):
+        raise CellError("importance: weights must be >= 0 (a negative weight would subtract importance)")
+    return cell
+
+
+def _finite(values) -> bool:
+    return len(values) == 3 and all(isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) for v in values)
+
+
+def hazard_velocities(vertices: np.ndarray, dt: float) -> np.ndarray:
+    """Central finite differences (m/s) over a cycle that wraps around: (T, V, 3)."""
+    if vertices.shape[0] < 2:
+        return np.zeros_like(vertices)
+    return (np.roll(vertices, -1, axis=0) - np.roll(vertices, 1, axis=0)) / (2.0 * dt)

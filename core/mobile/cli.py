@@ -1,0 +1,107 @@
+"""``camplace plan|evaluate|info`` for a mobile-manipulator cell (a cell file with ``[mobile]``).
+
+:mod:`camplace.cli` hands such a file here; the exit codes, the progress bar, cancellation and
+the atomic output set are the CLI's own (``write`` is its ``write_outputs``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import CellError
+
+
+def _refuse(args, names) -> None:
+    """One line for a command-line option that has no meaning for a mobile cell."""
+    for option, attr, default in names:
+        value = getattr(args, attr, default)
+        if value not in (default, None):
+            raise CellError(f"{option}: does not apply to a mobile-manipulator cell ({args.cell} has [mobile]); "
+                            f"leave it out (the sensor search is set in [sensors])")
+
+
+def _spec(args):
+    from .cell import parse_mobile_cell
+
+    return parse_mobile_cell(args.cell, {"threads": getattr(args, "threads", None),
+                                         "max_sensors": getattr(args, "max_cameras", None)})
+
+
+def _print_summary(doc, out=None) -> None:
+    out = out or sys.stdout
+    print(f"{'sensor':<10} {'link':<16} {'position in link frame [m]':<30} rpy [deg]", file=out)
+    for s in doc["sensors"]:
+        m = s["mount"]
+        pos = ", ".join(f"{v:6.3f}" for v in m["position"])
+        rpy = ", ".join(f"{v:7.1f}" for v in m["rpy_deg"])
+        print(f"{s['name']:<10} {m['link']:<16} [{pos}]  [{rpy}]", file=out)
+    rows = doc["configurations"]
+    seen = sum(1 for r in rows if r["HS"] == 0)
+    print(f"cost J = {doc['cost']:.6g}; human fully seen in {seen} of {len(rows)} configurations", file=out)
+
+
+def plan(args, bar, write) -> int:
+    """``camplace plan`` for a mobile cell: writes plan.json (docs/formats.md)."""
+    from .pipeline import plan_document, plan_mobile
+
+    _refuse(args, [("--visibility", "visibility", None), ("--optimizer", "optimizer", None),
+                   ("--min-cameras", "min_cameras", False), ("--redundancy", "redundancy", 1),
+                   ("--target-coverage", "target_coverage", None)])
+    run = plan_mobile(_spec(args), progress=bar)
+    doc = plan_document(run)
+    write(args.out, {"plan.json": doc})
+    if bar:
+        bar.close()
+    if not args.quiet:
+        c = doc["candidates"]
+        print(f"candidates: {c['positions']} positions x {c['orientations']} orientations = {c['poses']} poses; "
+              f"P_valid {c['valid_poses']} ({100 * c['p_valid_fraction']:.2f} %)")
+        _print_summary(doc)
+        for s in doc["search"]:
+            print(f"  {s['sensors']} sensor(s): J = {s['cost']:.6g}, {s['hs_cells']} human cells shadowed, "
+                  f"{'proven optimal' if s['proven_optimal'] else 'not proven optimal'} ({s['method']}"
+                  f"{'; ' + s['note'] if s['note'] else ''})")
+        print(f"stop: {doc['stop_reason']}")
+        print(f"wrote {args.out / 'plan.json'} in {doc['timings_s']['total']:.1f} s ({doc['rays_cast']} rays)")
+    return 0
+
+
+def evaluate(args, bar, write) -> int:
+    """``camplace evaluate`` for a mobile cell: the sensors of a mobile plan.json, per configuration."""
+    from .pipeline import evaluate_mobile, evaluation_document, read_sensors
+
+    _refuse(args, [("--visibility", "visibility", None)])
+    spec = _spec(args)
+    sensors = read_sensors(args.cameras)
+    run = evaluate_mobile(spec, sensors, progress=bar)
+    doc = evaluation_document(run)
+    if bar:
+        bar.close()
+    if args.out:
+        write(args.out, {"evaluation.json": doc})
+    if not args.quiet:
+        _print_summary(doc)
+    return 0
+
+
+def info(args, bar) -> int:
+    """``camplace info`` for a mobile cell: sizes, without tracing anything."""
+    from .human import human_states
+    from .mounts import candidates
+    from .robot import load_robot, robot_states
+
+    spec = _spec(args)
+    model = load_robot(spec.mobile, spec.base_dir)
+    cand = candidates(model, spec.sensors.mount)
+    g = spec.grid.shape
+    r, h = len(robot_states(spec.mobile)), len(human_states(spec.human))
+    res = spec.sensors.bundle_resolution
+    print(f"cell            {spec.name}  ({spec.source})  [mobile manipulator]")
+    print(f"workspace       {g[0]} x {g[1]} x {g[2]} = {spec.grid.size} cells of {spec.grid.voxel_size} m (robot frame)")
+    print(f"states          {r} robot x {h} human = {r * h} configurations (before collisions are removed)")
+    print(f"candidates      {cand.positions} positions x {cand.orientations} orientations = {cand.poses} poses "
+          f"on {list(spec.sensors.mount.links)}")
+    print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot geometry (states with the same arm joints share one)")
+    print(f"sensor          {spec.sensors.hfov_deg}° x {spec.sensors.vfov_deg}°, {spec.sensors.width}x{spec.sensors.height}, "
+          f"{spec.sensors.d_min}-{spec.sensors.d_max} m; up to {spec.sensors.max_sensors} sensors")
+    return 0
