@@ -155,18 +155,98 @@ def parse_urdf_xml(path: Path, where: str = "robot.urdf"):
     return root
 
 
+def _names(items) -> str:
+    return ", ".join(repr(n) for n in items)
+
+
+def check_kinematic_tree(root, path: Path, where: str = "robot.urdf") -> str:
+    """The root link of a parsed URDF (:func:`parse_urdf_xml`) after checking that its links
+    and joints form one tree; CellError naming the joint or link and the fix otherwise.
+
+    Refused: a link or joint without a name or defined twice, a joint without ``<parent
+    link>``/``<child link>`` or naming a link the URDF does not define, a link that is the
+    child of two joints or joints that close a loop (closed kinematic chains: URDF describes
+    trees only), and links not joined to the rest (more than one root). yourdfpy's scene graph
+    would otherwise fail deep inside forward kinematics, or merge duplicates silently.
+    """
+    head = f"{where}: {path}"
+    links = []
+    for element in root.findall("link"):
+        name = element.get("name")
+        if not name:
+            raise CellError(f"{head} has a <link> without a name; give every link name=\"...\"")
+        if name in links:
+            raise CellError(f"{head} defines link {name!r} twice; rename or remove one of them")
+        links.append(name)
+    if not links:
+        raise CellError(f"{head} defines no <link>; a hazard robot needs links joined by joints")
+    known = set(links)
+    parent_joint = {}          # child link -> (joint, parent link)
+    joints = set()
+    for element in root.findall("joint"):
+        name = element.get("name")
+        if not name:
+            raise CellError(f"{head} has a <joint> without a name; give every joint name=\"...\"")
+        if name in joints:
+            raise CellError(f"{head} defines joint {name!r} twice; rename or remove one of them")
+        joints.add(name)
+        ends = {}
+        for end in ("parent", "child"):
+            tag = element.find(end)
+            link = tag.get("link") if tag is not None else None
+            if not link:
+                raise CellError(f"{head} joint {name!r} has no <{end} link=\"...\"/>; name the {end} link of the joint")
+            if link not in known:
+                raise CellError(f"{head} joint {name!r} names {end} link {link!r}, which the URDF does not define; "
+                                f"add <link name=\"{link}\"> or correct the joint's <{end} link=\"...\"/> "
+                                f"(links: {_names(links)})")
+            ends[end] = link
+        parent, child = ends["parent"], ends["child"]
+        if child in parent_joint:
+            other = parent_joint[child][0]
+            raise CellError(f"{head} link {child!r} is the child of two joints ({other!r} and {name!r}): they close a "
+                            f"kinematic loop, and a URDF must be a tree; remove one of the two joints "
+                            f"(closed chains are not supported)")
+        parent_joint[child] = (name, parent)
+    # Every link has at most one parent now: walking up from each link either ends at a root or
+    # comes back to a link already on the walk, which is a loop.
+    done = set()
+    for start in links:
+        walk, link = [], start
+        while link in parent_joint and link not in done and link not in walk:
+            walk.append(link)
+            link = parent_joint[link][1]
+        if link in walk:
+            loop = walk[walk.index(link):]
+            down = list(reversed(loop))          # from ``link`` down the joints and back to it
+            chain = " → ".join(repr(parent_joint[child][0]) for child in down)
+            path_links = " → ".join(repr(n) for n in [link, *down])
+            which = f"joints {chain} close" if len(down) > 1 else f"joint {chain} closes"
+            raise CellError(f"{head} {which} a kinematic loop (links {path_links}), and a URDF must be a tree; "
+                            f"remove {'one of these joints' if len(down) > 1 else 'it'} (closed chains are not supported)")
+        done.update(walk)
+    roots = [name for name in links if name not in parent_joint]
+    if len(roots) > 1:
+        raise CellError(f"{head} links {_names(roots)} have no parent joint, so the robot falls apart into "
+                        f"{len(roots)} pieces; a URDF has one root link: join the others to the robot with joints "
+                        f"or remove them")
+    return roots[0]
+
+
 def load_urdf(path: Path, where: str = "robot.urdf"):
     """Parse a URDF (no meshes yet); a clear :class:`CellError` if it fails.
 
     The XML is parsed once, by :func:`parse_urdf_xml` (hardened parser), and that tree is
     handed to yourdfpy (``URDF._parse_robot`` + ``URDF(robot=...)``, yourdfpy 0.0.60):
     ``URDF.load`` would parse the file again with lxml's defaults, and silently "recover"
-    from broken XML.
+    from broken XML. The links and joints are checked to form one tree
+    (:func:`check_kinematic_tree`) before yourdfpy builds its scene graph.
     """
     import yourdfpy
 
     path = Path(path)
     root = parse_urdf_xml(path, where)
+    check_kinematic_tree(root, path, where)
     try:
         model = yourdfpy.URDF._parse_robot(xml_element=root)
         robot = yourdfpy.URDF(robot=model, load_meshes=False, build_scene_graph=True, build_collision_scene_graph=False,
