@@ -1,4 +1,4 @@
-"""Write camplace_addon/font_atlas.npz: DejaVu Sans (regular and bold) rasterised at a few pixel sizes.
+"""Write camplace_addon/render/font_atlas.npz: DejaVu Sans (regular and bold) rasterised at a few pixel sizes.
 
 The presentation images get their title, figures and legend drawn into the rendered PNG with numpy
 (camplace_addon/render/present.py): Blender 4.2/4.3 cannot draw text into an image (``blf.bind_imbuf`` came
@@ -51,4 +51,4 @@ def main(out):
 
 if __name__ == "__main__":
     main(sys.argv[1] if len(sys.argv) > 1 else
-         os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "camplace_addon", "font_atlas.npz"))
+         os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "camplace_addon", "render", "font_atlas.npz"))

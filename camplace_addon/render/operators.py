@@ -56,8 +56,8 @@ from .. import compute
 from ..scene import extract, build as scene_build, voxels
 from . import present
 from ..scene.colours import COVERED, UNCOVERED, camera_colour, importance_colours, importance_shade
-from ..ui.ops import _Threaded
-from ..ui.panels import _Panel
+from ..jobs import JobOperator
+from ..ui.base import _Panel
 
 HELPER_ROLES = ("WORKSPACE", "MOUNT_VOLUME", "ACCESS_PLANE", "WORKER_ZONE", "IMPORTANCE")
 VIEWS = ("auto", "importance", "coverage")
@@ -782,7 +782,7 @@ def _encode_mp4(frames, path, resolution, fps):
 # --------------------------------------------------------------------------------------------
 # operators
 
-class _RenderOperator(_Threaded, ExportHelper):
+class _RenderOperator(JobOperator, ExportHelper):
     # No UNDO: the scene is left exactly as it was (temporary objects are removed, settings restored).
     bl_options = {"REGISTER"}
     check_extension = True

@@ -33,6 +33,7 @@ from ...core.cell import robot as core_robot
 from ...core.errors import CellError
 from . import build as scene_build
 from .extract import role
+from ..ui.base import error_message
 from ..ui.props import set_role
 
 COLLECTION = "CamPlace Robot"
@@ -197,11 +198,6 @@ def animate_cycle(scene, root):
     return frames
 
 
-def _message(exc):
-    from ..ui.ops import _message as message
-    return message(exc)
-
-
 class CAMPLACE_OT_import_urdf(bpy.types.Operator, ImportHelper):
     """Import a URDF robot: a root empty with joint properties and one hazard mesh per link"""
     bl_idname = "camplace.import_urdf"
@@ -221,7 +217,7 @@ class CAMPLACE_OT_import_urdf(bpy.types.Operator, ImportHelper):
         try:
             root = import_urdf(context, self.filepath)
         except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
+            self.report({"ERROR"}, error_message(exc))
             return {"CANCELLED"}
         for o in context.selected_objects:
             o.select_set(False)
@@ -248,7 +244,7 @@ class CAMPLACE_OT_apply_joints(_RobotOp, bpy.types.Operator):
         try:
             apply_joints(active_root(context))
         except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
+            self.report({"ERROR"}, error_message(exc))
             return {"CANCELLED"}
         return {"FINISHED"}
 
@@ -273,7 +269,7 @@ class CAMPLACE_OT_animate_cycle(_RobotOp, bpy.types.Operator):
         try:
             frames = animate_cycle(context.scene, active_root(context))
         except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
+            self.report({"ERROR"}, error_message(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, f"CamPlace: {len(frames)} frames keyframed")
         return {"FINISHED"}

@@ -29,7 +29,7 @@ import numpy as np
 import bpy
 
 from .colours import importance_colours, importance_shade, top_share_rank
-from ..ui.panels import _Panel
+from ..ui.base import _Panel
 from ..ui.props import set_role
 
 IMPORTANCE = "CamPlace Importance"

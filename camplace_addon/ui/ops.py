@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import functools
 import time
-import traceback
 
 import bpy
 from bpy.props import StringProperty
@@ -20,9 +19,10 @@ from mathutils import Vector
 
 from ...core import pipeline
 from ...core.cell.camera import pose_from_quaternion
-from ...core.errors import Cancelled, CellError
 from .. import compute, live
+from ..jobs import JobOperator
 from ..scene import extract, results, build as scene_build
+from .base import error_message
 from .props import set_role
 
 
@@ -112,164 +112,12 @@ class CAMPLACE_OT_mark_static(_Mark, bpy.types.Operator):
     role = "STATIC"
 
 
-def _message(exc) -> str:
-    if isinstance(exc, CellError):
-        return str(exc)
-    traceback.print_exception(type(exc), exc, exc.__traceback__)
-    return f"internal error ({type(exc).__name__}: {exc}); see the console"
-
-
-class _Threaded:
-    """Gather inputs on the main thread, compute in a worker thread (Esc cancels), write on the main thread.
-
-    Every subclass defines ``bind(context)`` — main thread: reads the scene and returns
-    ``fn(progress)`` with the computation and all its inputs bound (no ``self``, no bpy: the worker
-    thread never touches the operator or Blender's data) — and ``write(context, result)`` (main
-    thread, after a successful run). ``invoke`` runs it modal with a progress bar and header text;
-    ``execute`` runs it synchronously (background mode, scripts, redo), or modal when ``invoke``
-    handed over to a file browser first (``self._modal_after_browser``).
-    """
-
-    _job = None
-    _timer = None
-    _modal_after_browser = False
-
-    @classmethod
-    def poll(cls, context):
-        # one CamPlace run at a time: a second one would write into a scene the first is changing
-        if compute.ACTIVE_JOBS:
-            cls.poll_message_set(f"CamPlace is busy ({', '.join(compute.ACTIVE_JOBS)}); wait or press Esc")
-            return False
-        return True
-
-    def _bound_job(self, context):
-        try:
-            return compute.Job(self.bind(context))
-        except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
-            return None
-
-    def _finish(self, context, job):
-        if isinstance(job.error, Cancelled):
-            self.report({"WARNING"}, "CamPlace: cancelled; the scene is unchanged")
-            return {"CANCELLED"}
-        if job.error is not None:
-            self.report({"ERROR"}, _message(job.error))
-            return {"CANCELLED"}
-        try:
-            self.write(context, job.result)
-        except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
-            return {"CANCELLED"}
-        # modal or not, FINISHED makes Blender push this operator's one undo step now, after the
-        # write (bl_options UNDO); a cancelled or failed run returns CANCELLED and pushes none
-        return {"FINISHED"}
-
-    def _can_run_modal(self, context):
-        return not bpy.app.background and context.window is not None
-
-    def execute(self, context):
-        job = self._bound_job(context)
-        if job is None:
-            return {"CANCELLED"}
-        if self._modal_after_browser and self._can_run_modal(context):
-            return self._start_modal(context, job)
-        return self._finish(context, job.start().join())
-
-    def invoke(self, context, event):
-        if not self._can_run_modal(context):
-            return self.execute(context)
-        job = self._bound_job(context)
-        if job is None:
-            return {"CANCELLED"}
-        return self._start_modal(context, job)
-
-    def _start_modal(self, context, job):
-        self._job = job.start()
-        compute.ACTIVE_JOBS[self.bl_label] = job
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.progress_begin(0, 100)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def _stop_ui(self, context):
-        wm = context.window_manager
-        if compute.ACTIVE_JOBS.get(self.bl_label) is self._job:
-            del compute.ACTIVE_JOBS[self.bl_label]
-        _redraw_sidebars(context)
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-        if context.area is not None:
-            context.area.header_text_set(None)
-        if context.workspace is not None:
-            context.workspace.status_text_set(None)
-
-    def modal(self, context, event):
-        try:
-            return self._modal(context, event)
-        except Exception as exc:
-            # never leave a run registered (it would block every later one) or the progress shown
-            self._job.cancel()
-            self._stop_ui(context)
-            self.report({"ERROR"}, _message(exc))
-            return {"CANCELLED"}
-
-    def _modal(self, context, event):
-        job = self._job
-        if event.type == "ESC":
-            job.cancel()
-            return {"RUNNING_MODAL"}
-        if _is_undo_key(event):
-            # an undo while the worker runs would restore a scene this run then writes into, and
-            # mix its step with the earlier ones; the keys wait until it ends
-            if event.value == "PRESS":
-                self.report({"WARNING"}, f"CamPlace: {self.bl_label} is running; undo once it has finished "
-                                         "(Esc cancels it)")
-            return {"RUNNING_MODAL"}
-        if event.type != "TIMER":   # any window timer: a progress update too many does no harm
-            return {"PASS_THROUGH"}
-        if not job.done:
-            text = f"CamPlace: {job.stage} {100 * job.fraction:.0f}%  (Esc: cancel)"
-            if job.cancelled:
-                text = "CamPlace: cancelling…"
-            context.window_manager.progress_update(int(100 * job.fraction))
-            if context.workspace is not None:
-                context.workspace.status_text_set(text)
-            if context.area is not None:
-                context.area.header_text_set(text)
-            _redraw_sidebars(context)
-            return {"RUNNING_MODAL"}
-        self._stop_ui(context)
-        return self._finish(context, job)
-
-    def cancel(self, context):
-        if self._job is not None:
-            self._job.cancel()
-            self._job.join()
-        self._stop_ui(context)
-
-
 def _object_names(scene) -> dict:
     """{name in the cell: object name} of the mount volumes and static obstacles, for messages."""
     return {extract.cell_name(o): o.name for o in scene.objects if extract.role(o) in ("MOUNT_VOLUME", "STATIC")}
 
 
-def _is_undo_key(event) -> bool:
-    """Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y (Cmd on macOS): the default keymap's undo and redo."""
-    return event.type in ("Z", "Y") and (event.ctrl or event.oskey)
-
-
-def _redraw_sidebars(context) -> None:
-    for window in context.window_manager.windows:
-        for area in window.screen.areas:
-            if area.type == "VIEW_3D":
-                area.tag_redraw()
-
-
-class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
+class CAMPLACE_OT_plan(JobOperator, bpy.types.Operator):
     """Plan cameras for the scene's cycle (Esc cancels); results go to the "CamPlace Results" collection"""
     bl_idname = "camplace.plan"
     bl_label = "Plan Cameras"
@@ -307,7 +155,7 @@ class CAMPLACE_OT_plan(_Threaded, bpy.types.Operator):
                               f"(stop: {plan.stop_reason})")
 
 
-class CAMPLACE_OT_compute_importance(_Threaded, bpy.types.Operator):
+class CAMPLACE_OT_compute_importance(JobOperator, bpy.types.Operator):
     """Compute the importance voxel map and show it: one object following the frame (CamPlace ▸ Plan ▸ Importance Display)"""
     bl_idname = "camplace.compute_importance"
     bl_label = "Compute Importance"
@@ -339,7 +187,7 @@ def camera_poses(objs):
     return poses, names
 
 
-class CAMPLACE_OT_evaluate(_Threaded, bpy.types.Operator):
+class CAMPLACE_OT_evaluate(JobOperator, bpy.types.Operator):
     """Coverage of the selected camera objects (Esc cancels); the results list is updated"""
     bl_idname = "camplace.evaluate"
     bl_label = "Evaluate Selected Cameras"
@@ -402,7 +250,7 @@ class CAMPLACE_OT_import_cell(bpy.types.Operator, ImportHelper):
         try:
             cell = scene_build.import_cell(context, self.filepath)
         except Exception as exc:
-            self.report({"ERROR"}, _message(exc))
+            self.report({"ERROR"}, error_message(exc))
             return {"CANCELLED"}
         new = [o for o in context.scene.objects if o not in before]
         mark_cell_robot(self.filepath, new)

@@ -3,11 +3,7 @@
 
 import bpy
 
-
-class _Panel:
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "CamPlace"
+from .base import _Panel
 
 
 class CAMPLACE_PT_main(_Panel, bpy.types.Panel):

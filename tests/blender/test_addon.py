@@ -78,7 +78,7 @@ def test_the_add_on_is_the_installed_extension(addon):
     assert bpy.types.CAMPLACE_OT_plan.__module__ == f"{addon}.camplace_addon.ui.ops"
     assert importlib.util.find_spec("core") is None
     assert importlib.util.find_spec("camplace_addon") is None
-    source = "\n".join(p.read_text() for p in (REPO / "camplace_addon").glob("*.py"))
+    source = "\n".join(p.read_text() for p in (REPO / "camplace_addon").rglob("*.py"))
     assert 'core("' not in source and "import_module" not in source
 
 
@@ -568,8 +568,10 @@ def test_active_robot_with_a_plain_active_object():
 def test_panel_icons_exist():
     icons = set(bpy.types.UILayout.bl_rna.functions["operator"].parameters["icon"].enum_items.keys())
     import re
-    source = (REPO / "camplace_addon" / "panels.py").read_text()
+    # every module that draws (panels, the live and mobile panels, the importance display, ...)
+    source = "\n".join(p.read_text() for p in (REPO / "camplace_addon").rglob("*.py"))
     used = set(re.findall(r'icon="([A-Z_0-9]+)"', source))
+    assert 'icon="IMPORT"' in source and "IMPORT" in used
     assert used and used <= icons, used - icons
 
 
@@ -628,7 +630,7 @@ URDF = REPO / "tests" / "data" / "arm2.urdf"
 
 
 def test_import_urdf_waypoints_animation_and_plan():
-    core_robot = C.robot
+    core_robot = C.cell.robot
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, 12
     assert bpy.ops.camplace.import_urdf(filepath=str(URDF)) == {"FINISHED"}

@@ -28,7 +28,7 @@ def test_installed_and_enabled(installed_extension, bpy_home):
     package = Path(sys.modules[installed_extension].__file__).parent
     assert package.is_relative_to(bpy_home)
     assert (package / "blender_manifest.toml").is_file()
-    assert (package / "camplace_addon" / "panels.py").is_file()
+    assert (package / "camplace_addon" / "ui" / "panels.py").is_file()
     assert (package / "core" / "__init__.py").is_file()
     assert not (package / "wheels").exists() or not any((package / "wheels").glob("*win_amd64*"))
 
