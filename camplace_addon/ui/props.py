@@ -234,8 +234,8 @@ def _paths_changed(self, context):
 class CamPlacePreferences(bpy.types.AddonPreferences):
     """Edit ▸ Preferences ▸ Add-ons ▸ CamPlace."""
 
-    # the extension's package (bl_ext.<repository>.camplace), the parent of this module's package
-    bl_idname = __package__.rpartition(".")[0]
+    # the extension's package (bl_ext.<repository>.camplace): the one holding camplace_addon
+    bl_idname = __package__.rpartition(".camplace_addon")[0]
 
     robot_paths: StringProperty(
         name="Robot Description Folders", subtype="NONE", update=_paths_changed,

@@ -85,7 +85,7 @@ def test_a_move_gives_the_cores_evaluation_of_the_new_poses(planned):
     state = A.live.STATE
     core = _core_evaluation(scene).plan
     assert abs(state.coverage - before) > 1e-3, "the move should change the coverage"
-    assert state.coverage == pytest.approx(core.selection.coverage, abs=1e-9)
+    assert state.coverage == pytest.approx(core.coverage, abs=1e-9)
     assert [n for n, _, _ in state.cameras] == [c.name for c in core.cameras]
     for (_, gain, cumulative), c in zip(state.cameras, core.cameras):
         assert gain == pytest.approx(c.gain, abs=1e-9)
