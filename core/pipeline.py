@@ -3,9 +3,16 @@
 ``camplace plan|evaluate|info``, the Blender add-on (operators and ``--command camplace``) and
 the sample demos all go through these functions, so they share one cache (keyed by
 :func:`camplace.io.cache.geometry_key`), one memory-budget check (in :func:`camplace.stages.prepare`)
-and one progress/cancel protocol:
+and one progress/cancel protocol.  Front ends call nothing below this module (a test parses them
+to hold them to it): no stage, optimizer or visibility pass directly.
+
+The cache is the caller's: a :class:`~camplace.io.cache.DiskCache` for a command line, a
+:class:`~camplace.io.cache.MemoryCache` held by a Blender session (it keeps the prepared state,
+the importance maps, and the last geometry's key, so a re-plan of an unchanged geometry hashes
+nothing and one after a camera-count change reuses the importance map), or None.
 
 - ``progress(stage: str, done: int, total: int)`` is called from the computing thread as work
+
   advances; raising :class:`camplace.errors.Cancelled` from it aborts the run cleanly, and
   nothing is written or cached for an aborted run.
 - Bad input raises :class:`camplace.errors.CellError` with a one-line message.
@@ -30,6 +37,7 @@ from .importance import ImportanceMap, support_radius
 from .io.cache import CachedState, geometry_key
 from .io.export import importance_arrays, plan_document
 from .selection.base import Optimizer, Plan
+from .selection.evaluation import LiveCoverage, pair_weights, step_voxels
 from .selection.registry import optimizer_named
 from .stages import (
     Prepared,
@@ -39,6 +47,7 @@ from .stages import (
     importance_for,
     plan,
     prepare,
+    support_reaches,
 )
 from .visibility.method import VisibilityMethod, visibility_method
 
@@ -69,8 +78,11 @@ def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bo
     """:func:`camplace.stages.prepare` through ``cache`` (a :class:`~camplace.io.cache.DiskCache`,
     :class:`~camplace.io.cache.MemoryCache` or None).
 
-    A hit whose support is too narrow for the importance thresholds still reuses the occupancy;
-    whatever was computed anew (support, sight-line table) is stored back.
+    The cache key is the cache's ``key_of(cell, candidates)`` where it has one (a MemoryCache:
+    no hashing of the geometry it keyed last), else :func:`~camplace.io.cache.geometry_key`; it
+    is noted in ``memo["geometry_key"]``.  A hit whose support is too narrow for the importance
+    thresholds still reuses the occupancy; whatever was computed anew (support, sight-line
+    table) is stored back.
     """
     method = method or visibility_method(cell.planner.visibility)
     need = support_radius(cell.importance, registry)
@@ -79,20 +91,20 @@ def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bo
         prepared.timings["cache"] = "off"
         return prepared
     candidates, _ = candidate_positions(cell)
-    key = geometry_key(cell, candidates)
+    key = cache.key_of(cell, candidates) if hasattr(cache, "key_of") else geometry_key(cell, candidates)
     hit = cache.get(key)
     occupancy = support = table = state = None
     if hit is not None:
         occupancy, state = hit.occupancy, hit.state
-        if hit.radius + 1e-12 >= need:
+        if support_reaches(hit.support, need):
             support, table = hit.support, hit.table
     prepared = prepare(cell, progress, registry, occupancy=occupancy, table=table, support=support,
                        trace_candidates=trace_candidates, method=method, state=state)
     prepared.memo["geometry_key"] = key
     complete = support is not None and (table is not None or not (method.traces_candidates and trace_candidates))
     prepared.timings["cache"] = "hit" if complete else "miss"
-    # A disk hit used to be written back whole (80 MB and an fsync for UR3) only because it
-    # came without the in-memory state, which a file cannot hold anyway.
+    # A complete disk hit is not written back: what it lacks (the in-memory state) a file
+    # cannot hold anyway.
     if not complete or (hit.state is None and getattr(cache, "keeps_state", True)):
         cache.put(key, CachedState(prepared.occupancy, prepared.support, prepared.table, prepared.state))
     return prepared
@@ -100,21 +112,27 @@ def prepare_cell(cell: Workcell, cache=None, progress=None, trace_candidates: bo
 
 def plan_cell(cell: Workcell, optimizer: str | Optimizer = "paper-greedy", cache=None, progress=None,
               registry=None, method: VisibilityMethod | None = None) -> PlanRun:
-    """Plan cameras for ``cell`` with its planner settings (camera limit, target coverage)."""
+    """Plan cameras for ``cell`` with its planner settings (camera limit, target coverage).
+
+    The plan's ``timings`` (s) hold each stage of :func:`camplace.stages.prepare`, ``cache``,
+    ``prepare`` (all of it, cache look-up included), ``importance`` (the map, or its cache
+    look-up), ``selection`` and ``total``.
+    """
     t0 = time.perf_counter()
     optimizer = optimizer_named(optimizer) if isinstance(optimizer, str) else optimizer
     prepared = prepare_cell(cell, cache, progress, True, registry, method)
+    t1 = time.perf_counter()
     imp = cached_importance(prepared, cache, registry)
+    t2 = time.perf_counter()
     result = plan(prepared, imp, progress=progress, optimizer=optimizer)
-    result.timings["total"] = time.perf_counter() - t0
+    result.timings.update(prepare=t1 - t0, importance=t2 - t1, total=time.perf_counter() - t0)
     return PlanRun(cell, prepared, imp, result)
 
 
 def cached_importance(prepared: Prepared, cache=None, registry=None) -> ImportanceMap:
-    """:func:`camplace.stages.importance_for` through the disk cache: a re-plan that changes
-    only the camera count (or the optimizer) reuses the importance map of the same geometry
-    and importance settings instead of computing eqs. 1–5 again (0.6 s on the UR3 cell).
-    Only the built-in classification functions are cached (a caller's own registry is not
+    """:func:`camplace.stages.importance_for` through ``cache`` (disk or memory): a re-plan that
+    changes only the camera count (or the optimizer) reuses the importance map of the same
+    geometry and importance settings instead of computing eqs. 1–5 again.  Only the built-in classification functions are cached (a caller's own registry is not
     something a key can describe)."""
     key = prepared.memo.get("geometry_key")
     if registry is not None or key is None or not hasattr(cache, "get_importance"):
@@ -135,7 +153,7 @@ def evaluate_cell(cell: Workcell, poses, names=None, cache=None, progress=None, 
     """Coverage of given camera poses (an engineer's, or an earlier plan) in ``cell``."""
     t0 = time.perf_counter()
     prepared = prepare_cell(cell, cache, progress, False, registry, method)
-    imp = importance_for(prepared, registry=registry)
+    imp = cached_importance(prepared, cache, registry)
     result = evaluate(prepared, list(poses), imp, names=list(names) if names else None, progress=progress)
     result.timings["total"] = time.perf_counter() - t0
     return PlanRun(cell, prepared, imp, result)
@@ -145,7 +163,20 @@ def importance_cell(cell: Workcell, cache=None, progress=None, registry=None) ->
     """(Prepared, ImportanceMap) of ``cell``: occupancy, support and importance only — no sight
     lines are traced (what showing the importance map needs; a plan traces them later)."""
     prepared = prepare_cell(cell, cache, progress, trace_candidates=False, registry=registry)
-    return prepared, importance_for(prepared, registry=registry)
+    return prepared, cached_importance(prepared, cache, registry)
+
+
+def live_coverage(run: PlanRun) -> LiveCoverage:
+    """A :class:`~camplace.selection.evaluation.LiveCoverage` of ``run``'s prepared cell and
+    importance map: re-evaluates moved cameras with the numbers :func:`evaluate_cell` gives."""
+    return LiveCoverage(run.prepared, run.importance)
+
+
+def step_coverage(run: PlanRun, step: int) -> tuple:
+    """(flat voxel indices, seen bool) of the voxels with importance > 0 at ``step`` of ``run``
+    (a plan or an evaluation): which of them its cameras see."""
+    support = run.prepared.support
+    return step_voxels(support, pair_weights(support, run.importance), run.plan.seen, step)
 
 
 def no_camera_reasons(run: PlanRun, labels: dict | None = None) -> list:

@@ -31,11 +31,19 @@ from .importance import (
 )
 from .selection.base import Optimizer, Plan, PlannedCamera
 from .selection.coverage import coverage_per_step, relative_coverage
+from .selection.evaluation import marginal_coverage, pair_weights
 from .selection.greedy import PaperGreedy
 from .visibility.method import VisibilityMethod, visibility_method
 from .visibility.sight_lines import OcclusionTable
 
-__all__ = ["Prepared", "prepare", "importance_for", "plan", "evaluate", "cell_counts", "candidate_positions"]
+__all__ = ["Prepared", "prepare", "importance_for", "plan", "evaluate", "cell_counts", "candidate_positions",
+           "support_reaches"]
+
+
+def support_reaches(support: Support | None, radius: float) -> bool:
+    """Whether ``support`` (built out to ``support.radius`` m) holds every pair within ``radius``
+    m, i.e. serves importance thresholds that reach that far (None serves nothing)."""
+    return support is not None and support.radius + 1e-12 >= radius
 
 
 @dataclass(eq=False)
@@ -96,7 +104,7 @@ def prepare(cell: Workcell, progress=None, registry=None, occupancy: Occupancy |
         occupancy = compute_occupancy(cell, progress)
     timings["occupancy"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    if support is None or support.radius + 1e-12 < need:
+    if not support_reaches(support, need):
         check_stage("support", counts, limit)
         support = build_support(cell.grid, occupancy, need)
         table = None   # a table traced over a narrower support does not cover the new pairs
@@ -121,7 +129,7 @@ def importance_for(prepared: Prepared, params: ImportanceParams | None = None, r
     """Eq. 5 importance over the prepared cell; CellError when Σk = 0 or the support is too small."""
     params = params or prepared.cell.importance
     need = support_radius(params, registry)
-    if need > prepared.support.radius + 1e-12:
+    if not support_reaches(prepared.support, need):
         raise CellError(f"importance thresholds reach {need} m but the prepared support only {prepared.support.radius} m; prepare again")
     imp = compute_importance(prepared.cell, prepared.occupancy, registry or builtin_registry(), params)
     if imp.total <= 0:
@@ -144,7 +152,7 @@ def plan(prepared: Prepared, importance: ImportanceMap | None = None, max_camera
     target = target_coverage if target_coverage is not None else cell.planner.target_coverage
     t_start = time.perf_counter()
     importance = importance or importance_for(prepared)
-    weights = support.gather(importance.importance).astype(np.float64)
+    weights = pair_weights(support, importance)
     weights.setflags(write=False)
     cameras, stop, details = optimizer.select(prepared, weights, max_cameras, target, progress)
     seen_all = np.zeros(support.pairs, bool)
@@ -164,16 +172,11 @@ def evaluate(prepared: Prepared, poses, importance: ImportanceMap | None = None,
     support = prepared.support
     t_start = time.perf_counter()
     importance = importance or importance_for(prepared)
-    weights = support.gather(importance.importance).astype(np.float64)
-    total = float(weights.sum())
+    weights = pair_weights(support, importance)
     seen = prepared.seen(list(poses), progress=progress)
-    seen_all = np.zeros(support.pairs, bool)
-    cameras = []
-    for k, pose in enumerate(poses):
-        new = seen[k] & ~seen_all
-        seen_all |= seen[k]
-        name = names[k] if names else f"Camera_{k + 1}"
-        cameras.append(PlannedCamera(name, pose, float(weights[new].sum()) / total, float(weights[seen_all].sum()) / total))
+    gains, cumulative, seen_all = marginal_coverage(weights, seen)
+    cameras = [PlannedCamera(names[k] if names else f"Camera_{k + 1}", pose, gains[k], cumulative[k])
+               for k, pose in enumerate(poses)]
     timings = dict(prepared.timings)
     timings["evaluation"] = time.perf_counter() - t_start
     return Plan(tuple(cameras), relative_coverage(weights, seen_all), coverage_per_step(support, weights, seen_all),

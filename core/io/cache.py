@@ -7,9 +7,11 @@ access planes, worker zones, camera count and target are not in it, so re-planni
 changing only those hits the cache. The support radius is not in it either: an entry
 records the radius its support was built with and serves any request up to it.
 
-Two stores with one interface (``get(key)`` / ``put(key, state)``): :class:`DiskCache` for
-the command lines (files under ``~/.cache/camplace``) and :class:`MemoryCache` for a Blender
-session (which also keeps the built scenes).
+Two stores with one interface (``get(key)`` / ``put(key, state)``, ``get_importance(key)`` /
+``put_importance(key, map)``): :class:`DiskCache` for the command lines (files under
+``~/.cache/camplace``) and :class:`MemoryCache` for a Blender session, which also keeps the built
+scenes and skips hashing a geometry that is the last one it keyed (:meth:`MemoryCache.key_of`).
+A front end creates the store and hands it to :mod:`camplace.pipeline`; the core holds none.
 
 A disk entry is never trusted blindly: it stores its own key and a sha256 of its arrays, and
 an entry that cannot be read, or whose format, key or checksum does not match, is a miss (it
@@ -91,8 +93,38 @@ def geometry_key(cell, candidates: np.ndarray) -> str:
     return h.hexdigest()[:32]
 
 
+def same_geometry(a, b, candidates_a: np.ndarray, candidates_b: np.ndarray) -> bool:
+    """True when cells ``a`` and ``b`` (with those candidate positions) agree in everything
+    :func:`geometry_key` covers, so they have the same key.
+
+    Hazard bodies are compared by identity, not by value: a front end that extracts a cell again
+    hands back the very :class:`~camplace.cell.workcell.HazardBody` for a hazard that did not
+    change (Blender's extraction does), so its (T, V, 3) vertices need not be read again — the
+    bulk of the key's cost.  A body's arrays must therefore not be changed in place.  The rest
+    is compared by value.
+    """
+    if len(a.hazards) != len(b.hazards) or any(x is not y for x, y in zip(a.hazards, b.hazards)):
+        return False
+    if a.grid != b.grid or not np.array_equal(a.times, b.times) or a.camera.far != b.camera.far:
+        return False
+    if a.planner.visibility != b.planner.visibility or len(a.static) != len(b.static):
+        return False
+    if any(not (np.array_equal(x.vertices, y.vertices) and np.array_equal(x.faces, y.faces))
+           for x, y in zip(a.static, b.static)):
+        return False
+    return np.array_equal(candidates_a, candidates_b)
+
+
 class MemoryCache:
-    """The last ``size`` states in memory (thread-safe), for a Blender session."""
+    """The last ``size`` geometries' states and importance maps in memory (thread-safe), for a
+    Blender session.
+
+    Besides ``get``/``put`` of :class:`CachedState` it keeps importance maps
+    (``get_importance``/``put_importance``, as :func:`camplace.pipeline.cached_importance` keys
+    them, so a re-plan after a camera-count change reuses the map) and the last cell it keyed
+    (:meth:`key_of`).  ``hits``/``misses`` count state look-ups, ``importance_hits`` importance
+    look-ups that found a map.
+    """
 
     #: It keeps the visibility method's state (built scenes) too, so a hit without one is
     #: stored again once the state exists.
@@ -101,9 +133,41 @@ class MemoryCache:
     def __init__(self, size: int = 2):
         self.size = max(1, int(size))
         self._entries: OrderedDict = OrderedDict()
+        self._importance: OrderedDict = OrderedDict()
+        self._last_keyed = None          # (cell, candidates, key) of the last key_of
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
+        self.importance_hits = 0
+
+    def key_of(self, cell, candidates: np.ndarray) -> str:
+        """:func:`geometry_key` of ``cell`` and ``candidates``; the last cell's key, without
+        hashing, when :func:`same_geometry` finds this one the same."""
+        with self._lock:
+            last = self._last_keyed
+        if last is not None and same_geometry(last[0], cell, last[1], candidates):
+            return last[2]
+        key = geometry_key(cell, candidates)
+        with self._lock:
+            self._last_keyed = (cell, candidates, key)
+        return key
+
+    def get_importance(self, key: str):
+        """The importance map stored under ``key``, or None."""
+        with self._lock:
+            imp = self._importance.get(key)
+            if imp is not None:
+                self._importance.move_to_end(key)
+                self.importance_hits += 1
+            return imp
+
+    def put_importance(self, key: str, imp) -> None:
+        """Keep an importance map under ``key`` (the last ``size`` maps are kept)."""
+        with self._lock:
+            self._importance[key] = imp
+            self._importance.move_to_end(key)
+            while len(self._importance) > self.size:
+                self._importance.popitem(last=False)
 
     def get(self, key: str) -> CachedState | None:
         with self._lock:
@@ -123,8 +187,11 @@ class MemoryCache:
                 self._entries.popitem(last=False)
 
     def clear(self) -> None:
+        """Drop every state, importance map and the remembered key."""
         with self._lock:
             self._entries.clear()
+            self._importance.clear()
+            self._last_keyed = None
 
 
 def cache_cap_bytes() -> int:
@@ -384,6 +451,16 @@ class DiskCache:
             listed.append([name, st.st_size, st.st_mtime_ns])
         arrays = dict(arrays, files=np.array(json.dumps(listed, allow_nan=False)))
         return self._put_arrays(self.folder / f"{key}.meshes.npz", MESHES_FORMAT, key, arrays)
+
+    def get_mobile_scan(self, key: str) -> dict | None:
+        """The arrays of a mobile cell's candidate scan stored by :meth:`put_mobile_scan` under
+        ``key``, or None (no entry, or a damaged one)."""
+        return self._get_arrays(self.folder / f"{key}.mobile.npz", MOBILE_SCAN_FORMAT, key)
+
+    def put_mobile_scan(self, key: str, arrays: dict) -> Path | None:
+        """Store a mobile cell's candidate scan (``arrays``: name → array, as
+        :func:`camplace.mobile.store.table_arrays` makes them) under ``key``."""
+        return self._put_arrays(self.folder / f"{key}.mobile.npz", MOBILE_SCAN_FORMAT, key, arrays)
 
     def entries(self) -> list:
         """(path, size, mtime_ns) of every entry, least recently used first."""
