@@ -371,3 +371,140 @@ def check_stage(stage: str, counts: PlanCounts, limit_gb: float) -> int:
                         f"{counts.steps} steps, {sum(int(b[1]) for b in counts.bodies)} hazard triangles, "
                         f"{counts.candidates} candidates); {_FIXES[stage]} (or raise planner.memory_limit_gb)")
     return need
+
+
+# --- Mobile manipulators (:mod:`core.mobile`) -----------------------------------------------
+# The same kind of estimate for the mobile planner (Stähr et al. 2014), from counts only: the
+# robot states' cell fields, the candidate scan (every pose of every position against every
+# configuration) and the sensor search over the kept human-visibility bits.
+
+#: Hard caps of a mobile cell, whatever ``planner.memory_limit_gb`` says.
+MOBILE_MAX_CELLS = 50_000_000
+MOBILE_MAX_CONFIGURATIONS = 100_000
+MOBILE_MAX_BUNDLE = 1024
+MOBILE_MAX_SENSORS = 8
+MOBILE_MAX_ORIENTATIONS_PER_DOF = 60
+#: Scan work per workspace cell, per candidate position and robot geometry (one core, seconds):
+#: each cell's bin and depth in the position's ray bundle and the free-area tests.
+MOBILE_CELL_SECONDS = 2.0e-7
+#: Scan work per workspace cell, per candidate position and configuration (one core, seconds):
+#: the free area against that configuration's human depth map.
+MOBILE_CONFIG_CELL_SECONDS = 1.8e-8
+#: Share of a ray bundle's 6·R² bins that hold a cell in the sensor's range and are cast.
+BUNDLE_CAST_SHARE = 0.45
+#: Bytes per workspace cell of one scan thread's work arrays (bin, depth, direction, masks,
+#: the cells sorted by bin).
+MOBILE_CELL_WORK_BYTES = 100
+#: Resident bytes of a mobile plan before its arrays: the interpreter, numpy, trimesh, the URDF
+#: and its meshes (measured on the sample cells).
+MOBILE_BASELINE_BYTES = 300 * 10 ** 6
+#: Bytes per bundle bin of one scan thread (direction, first hit, frustum sums).
+MOBILE_BIN_WORK_BYTES = 64
+
+
+@dataclass(frozen=True)
+class MobileCounts:
+    """The counts a mobile plan's memory and time depend on (plain numbers; nothing allocated).
+
+    ``cells``: workspace cells N; ``robot_states`` and ``groups`` (states with the same geometry
+    in the robot frame share one; at most ``robot_states``); ``configurations`` the robot ×
+    human state pairs scored; ``human_bits`` the human cells summed over the configurations;
+    ``positions`` × ``orientations`` the candidate poses; ``bundle_resolution`` R (6·R² bins per
+    position); ``max_sensors`` (above 1 the human-visibility bits are kept for the search);
+    ``hfov_deg``/``vfov_deg`` the sensor's field of view (degrees)."""
+
+    cells: int
+    robot_states: int
+    groups: int
+    configurations: int
+    human_bits: int
+    positions: int
+    orientations: int
+    bundle_resolution: int
+    max_sensors: int
+    hfov_deg: float = 30.0
+    vfov_deg: float = 40.0
+    threads: int = 1
+
+    @property
+    def poses(self) -> int:
+        return int(self.positions) * int(self.orientations)
+
+    @property
+    def bins(self) -> int:
+        return 6 * int(self.bundle_resolution) ** 2
+
+
+def human_cells_estimate(volume: float, cell_size: float) -> int:
+    """Cells (of ``cell_size`` m) a body of ``volume`` m³ fills, rounded up: the estimate of one
+    configuration's human cells before the human is placed in the workspace."""
+    return max(1, math.ceil(float(volume) / float(cell_size) ** 3))
+
+
+def _view_share(hfov_deg: float, vfov_deg: float) -> float:
+    """Solid angle of a rectangular frustum over 4π: the share of bundle bins one orientation sees."""
+    a, b = math.radians(float(hfov_deg)) / 2, math.radians(float(vfov_deg)) / 2
+    return 4.0 * math.asin(math.sin(a) * math.sin(b)) / (4.0 * math.pi)
+
+
+def mobile_memory(c: MobileCounts) -> dict:
+    """Estimated resident bytes at the peak of each stage of a mobile plan, from counts only:
+    ``{"robot states": …, "scan": …, "search": …}`` (each what the earlier ones leave resident
+    plus its own work arrays). The scan keeps per position its human-cell bits and packed free
+    areas only when ``max_sensors`` > 1 (the search reads them); the search unpacks the bits of
+    the valid poses, here every pose (an upper bound), and keeps the exact sets of recent positions."""
+    n, r, g = int(c.cells), int(c.robot_states), max(1, int(c.groups))
+    poses, bits = c.poses, int(c.human_bits)
+    held = MOBILE_BASELINE_BYTES + n * 28 + r * n * 9                  # centres; occupancy + KSDF per state
+    out = {"robot states": held + n * 8 * 3 * max(1, r // g)}    # one group's distance fields
+    frustum = int(c.bins * int(c.orientations) * _view_share(c.hfov_deg, c.vfov_deg)) * 16
+    held += frustum + bits * 40 + int(c.configurations) * 4096    # human cells, centres, scenes
+    work = max(1, int(c.threads)) * (n * MOBILE_CELL_WORK_BYTES + c.bins * MOBILE_BIN_WORK_BYTES)
+    table = poses * 17                                           # hs, fa (float64), valid
+    if int(c.max_sensors) > 1:
+        table += poses * ((bits + 7) // 8) + int(c.positions) * (bits * 16 + int(c.configurations) * (n // 8 + 1))
+    out["scan"] = held + table + work
+    held += table
+    search = poses * 8
+    if int(c.max_sensors) > 1:
+        # The unpacked bits, and the exact sets of the last 256 positions read back (a free-area
+        # mask per configuration, the cells' bins per robot geometry).
+        search = poses * bits + min(256, int(c.positions)) * (int(c.configurations) * n + g * n * 8)
+    out["search"] = held + search
+    return out
+
+
+def mobile_peak_bytes(c: MobileCounts) -> int:
+    """Estimated peak resident bytes of a mobile plan: the largest stage of :func:`mobile_memory`."""
+    return max(mobile_memory(c).values())
+
+
+def mobile_scan_seconds(c: MobileCounts) -> float:
+    """Estimated seconds of the candidate scan with ``c.threads`` threads: per position, each
+    robot geometry's bundle rays and cell work, and each configuration's free-area work."""
+    per_group = c.bins * BUNDLE_CAST_SHARE / RAYS_PER_SECOND + int(c.cells) * MOBILE_CELL_SECONDS
+    per_config = int(c.cells) * MOBILE_CONFIG_CELL_SECONDS
+    core_seconds = int(c.positions) * (max(1, int(c.groups)) * per_group + int(c.configurations) * per_config)
+    return core_seconds / max(1, int(c.threads))
+
+
+#: What to change when a stage of a mobile plan does not fit.
+_MOBILE_FIXES = {
+    "robot states": "use a larger workspace.cell_size or fewer robot states (a larger mobile.step)",
+    "scan": "use a coarser sensors.spacing, fewer sensors.orientations_per_dof, a smaller "
+            "sensors.bundle_resolution or a larger workspace.cell_size",
+    "search": "set sensors.max_sensors = 1 (the best single sensor), or use fewer configurations (larger "
+              "mobile.step / human.step) or fewer sensors.orientations_per_dof",
+}
+
+
+def check_mobile_stage(stage: str, counts: MobileCounts, limit_gb: float) -> int:
+    """Refuse ``stage`` of a mobile plan (a key of :func:`mobile_memory`) with a CellError naming
+    it, the estimate, the limit and the fix when its estimate exceeds ``limit_gb``; the estimate otherwise."""
+    need = mobile_memory(counts)[stage]
+    if need > _gb(limit_gb):
+        raise CellError(f"{stage} stage: estimated peak memory {need / 1e9:.3g} GB is above the memory limit of "
+                        f"{limit_gb:g} GB ({counts.cells} cells, {counts.configurations} configurations, "
+                        f"{counts.positions} x {counts.orientations} candidate poses, "
+                        f"{counts.human_bits} human cells); {_MOBILE_FIXES[stage]} (or raise planner.memory_limit_gb)")
+    return need

@@ -163,7 +163,7 @@ def cmd_plan(args, bar) -> int:
             raise CellError("--scheduler: mobile-manipulator cells are planned on one machine; drop --scheduler")
         from .mobile import cli as mobile_cli
 
-        return mobile_cli.plan(args, bar, write_outputs)
+        return mobile_cli.plan(args, bar, write_outputs, cache=_cache(args))
     cell = _cell(args, max_cameras=args.max_cameras, target_coverage=args.target_coverage)
     name = args.optimizer or ("exact" if args.min_cameras else "paper-greedy")
     if args.redundancy < 1:

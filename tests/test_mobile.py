@@ -313,12 +313,12 @@ def test_too_small_w_hs_is_refused():
 
 # ----------------------------------------------------------------------------- command line
 def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
-    out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(out), "--quiet"],
+    out, cache = tmp_path / "out", ["--cache-dir", str(tmp_path / "cache")]
+    run = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(out), "--quiet"] + cache,
                          check=False, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     doc = json.loads((out / "plan.json").read_text())
-    assert doc["format"] == "camplace-mobile-plan/1" and doc["full_visibility"]
+    assert doc["format"] == "camplace.mobile-plan/1" and doc["full_visibility"] and not doc["scan_from_cache"]
     assert doc["stop_reason"].startswith("full human visibility with")
     assert len(doc["sensors"]) == doc["search"][-1]["sensors"]
     for s in doc["sensors"]:
@@ -332,14 +332,16 @@ def test_cli_plan_and_evaluate_a_mobile_cell(tmp_path):
     evdoc = json.loads((ev_out / "evaluation.json").read_text())
     assert evdoc["configurations"] == doc["configurations"]
     assert evdoc["cost"] == pytest.approx(doc["cost"], rel=1e-9)
-    # Deterministic: a second plan is the same document but for the timings.
+    # Deterministic: a second plan, its scan read from the cache, is the same document but for
+    # the timings and that flag.
     again = tmp_path / "again"
-    rerun = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(again), "--quiet"],
+    rerun = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(again), "--quiet"] + cache,
                            check=False, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     second = json.loads((again / "plan.json").read_text())
+    assert second["scan_from_cache"] is True
     for d in (doc, second):
-        d.pop("timings_s"), d.pop("peak_rss_mb")
+        d.pop("timings_s"), d.pop("peak_rss_mb"), d.pop("scan_from_cache")
     assert second == doc
     bad = subprocess.run([sys.executable, "-m", "camplace", "plan", str(TINY), "--out", str(tmp_path / "x"),
                           "--optimizer", "exact"], check=False, capture_output=True, text=True, timeout=120)

@@ -46,11 +46,13 @@ from .export import save_npz
 FORMAT = "camplace.cache/4"
 #: File names of cache entries (``<32 hex digits of the key>.npz``); nothing else in the
 #: folder is ever read, evicted or removed.
-ENTRY_NAME = re.compile(r"^[0-9a-f]{32}(\.meshes|\.importance)?\.npz$")
+ENTRY_NAME = re.compile(r"^[0-9a-f]{32}(\.meshes|\.importance|\.mobile)?\.npz$")
 #: Format of a ``<key>.meshes.npz`` entry: a cell's meshes as read from its files.
 MESHES_FORMAT = "camplace.meshes/1"
 #: Format of a ``<key>.importance.npz`` entry: an importance map (eq. 5) and its access weight.
 IMPORTANCE_FORMAT = "camplace.importance/1"
+#: Format of a ``<key>.mobile.npz`` entry: a mobile cell's scored candidates (:mod:`camplace.mobile.store`).
+MOBILE_SCAN_FORMAT = "camplace.mobile-scan/1"
 #: Temporary files of a put in progress (removed in ``finally``; stale ones after an hour).
 TEMP_PREFIX, TEMP_SUFFIX = "tmp", ".tmp"
 TEMP_NAME = re.compile(r"^tmp.*\.tmp$")

@@ -4,8 +4,9 @@ Such a file has ``[workspace]`` (the robot-centred work cell WC), ``[mobile]`` (
 URDF and path), ``[human]`` (the stick figure and its path), ``[sensors]`` (mount links,
 orientation sampling, the depth camera, search settings), ``[danger]`` (eq. 18's constants),
 ``[[static]]`` obstacles in the world (as in every cell file) and ``[planner]`` (``threads``,
-``memory_limit_gb``). The same strict rules as :mod:`camplace.cell.cellfile`: unknown keys are errors
-and every refusal is one line naming the key, the problem and the fix. The format is documented
+``memory_limit_gb``). It is read with the strict reader every cell file shares
+(:mod:`camplace.cell.tables`): unknown keys are errors and every refusal is one line naming the
+key, the problem and the fix. The format is documented
 in ``docs/cell_format.md`` (section "Mobile manipulators").
 """
 
@@ -15,7 +16,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cell.cellfile import MAX_COORDINATE, _real, _short, _static, _Table, read_toml
+from .. import budget
+from ..cell.tables import MAX_COORDINATE, Table, is_real, read_static, read_toml, short
 from ..errors import CellError
 from ..geometry.grid import Grid
 from .danger import DangerParams, check_danger
@@ -80,7 +82,7 @@ class MobileCellSpec:
         return Path(self.source).parent
 
 
-def _mobile(t: _Table) -> MobileSpec:
+def _mobile(t: Table) -> MobileSpec:
     urdf = t.string("urdf", required=True, nonempty=True)
     joints = t.strings("joints")
     waypoints = t.tables("waypoints")
@@ -95,8 +97,8 @@ def _mobile(t: _Table) -> MobileSpec:
         q = w.raw("joints_deg")
         if q is None:
             raise CellError(f"{w.where}.joints_deg: missing; give one value per arm joint (degrees)")
-        if not isinstance(q, list) or not q or not all(_real(v) for v in q) or any(abs(v) > 1e6 for v in q):
-            raise CellError(f"{w.where}.joints_deg = {_short(q)}: must be a non-empty list of finite numbers (degrees)")
+        if not isinstance(q, list) or not q or not all(is_real(v) for v in q) or any(abs(v) > 1e6 for v in q):
+            raise CellError(f"{w.where}.joints_deg = {short(q)}: must be a non-empty list of finite numbers (degrees)")
         qs.append(tuple(math.radians(v) for v in q))
         w.done()
     if any(b <= a for a, b in zip(times, times[1:])):
@@ -117,7 +119,7 @@ def _mobile(t: _Table) -> MobileSpec:
     return spec
 
 
-def _human(t: _Table) -> HumanSpec:
+def _human(t: Table) -> HumanSpec:
     waypoints = t.tables("waypoints")
     if not waypoints:
         raise CellError(f"{t.where}.waypoints: missing; give at least one [[human.waypoints]] with time, position "
@@ -137,7 +139,7 @@ def _human(t: _Table) -> HumanSpec:
     return check_human(spec, t.where)
 
 
-def _sensors(t: _Table) -> SensorSettings:
+def _sensors(t: Table) -> SensorSettings:
     links = t.strings("links")
     if not links:
         raise CellError(f"{t.where}.links: missing or empty; name the links sensors may be mounted on, "
@@ -145,9 +147,10 @@ def _sensors(t: _Table) -> SensorSettings:
     mount = MountSpec(links=links, sampling=t.string("sampling", "surface", choices=("surface", "vertices")),
                       spacing=t.number("spacing", 0.05, positive=True), offset=t.number("offset", 0.01, minimum=0.0),
                       orientations_per_dof=t.integer("orientations_per_dof", 10, minimum=1))
-    if mount.orientations_per_dof > 60:
-        raise CellError(f"{t.where}.orientations_per_dof = {mount.orientations_per_dof}: at most 60 "
-                        f"(60³ orientations per position already); the paper uses 10")
+    cap = budget.MOBILE_MAX_ORIENTATIONS_PER_DOF
+    if mount.orientations_per_dof > cap:
+        raise CellError(f"{t.where}.orientations_per_dof = {mount.orientations_per_dof}: at most {cap} "
+                        f"({cap}³ orientations per position already); the paper uses 10")
     s = SensorSettings(
         mount=mount, hfov_deg=t.number("hfov_deg", 30.0), vfov_deg=t.number("vfov_deg", 40.0),
         width=t.integer("width", 64, minimum=1), height=t.integer("height", 50, minimum=1),
@@ -160,15 +163,17 @@ def _sensors(t: _Table) -> SensorSettings:
             raise CellError(f"{t.where}.{key} = {getattr(s, key):g}: must be between 0 and 180 degrees (exclusive)")
     if s.d_min >= s.d_max:
         raise CellError(f"{t.where}: d_min = {s.d_min:g} must be below d_max = {s.d_max:g} (m)")
-    if s.bundle_resolution > 1024:
-        raise CellError(f"{t.where}.bundle_resolution = {s.bundle_resolution}: at most 1024 (6·R² rays per position)")
-    if s.max_sensors > 8:
-        raise CellError(f"{t.where}.max_sensors = {s.max_sensors}: at most 8 (the search grows as C(|P_valid|, n))")
+    if s.bundle_resolution > budget.MOBILE_MAX_BUNDLE:
+        raise CellError(f"{t.where}.bundle_resolution = {s.bundle_resolution}: at most {budget.MOBILE_MAX_BUNDLE} "
+                        f"(6·R² rays per position)")
+    if s.max_sensors > budget.MOBILE_MAX_SENSORS:
+        raise CellError(f"{t.where}.max_sensors = {s.max_sensors}: at most {budget.MOBILE_MAX_SENSORS} (the search "
+                        f"grows as C(|P_valid|, n))")
     t.done()
     return s
 
 
-def _danger(t: _Table | None) -> DangerParams:
+def _danger(t: Table | None) -> DangerParams:
     if t is None:
         return DangerParams()
     d = DangerParams(k1=t.number("k1", 1.0, minimum=0.0), k2=t.number("k2", 1.0, minimum=0.0),
@@ -181,22 +186,22 @@ def _danger(t: _Table | None) -> DangerParams:
 def parse_mobile_data(data: dict, path, overrides: dict | None = None) -> MobileCellSpec:
     """:func:`parse_mobile_cell` of an already-read TOML document."""
     path = Path(path).resolve()
-    top = _Table(data, "")
+    top = Table(data, "")
     name = top.string("name", path.parent.name)
     w = top.table("workspace", required=True)
     grid = Grid.from_bounds(w.vector("min", required=True), w.vector("max", required=True),
                             w.number("cell_size", required=True, positive=True))
     floor = w.raw("floor", True)
     if not isinstance(floor, bool):
-        raise CellError(f"workspace.floor = {_short(floor)}: must be true or false")
+        raise CellError(f"workspace.floor = {short(floor)}: must be true or false")
     w.done()
-    if grid.size > 50_000_000:
-        raise CellError(f"workspace: {grid.size} cells; at most 50,000,000 (use a larger cell_size)")
+    if grid.size > budget.MOBILE_MAX_CELLS:
+        raise CellError(f"workspace: {grid.size} cells; at most {budget.MOBILE_MAX_CELLS:,} (use a larger cell_size)")
     mobile = _mobile(top.table("mobile", required=True))
     human = _human(top.table("human", required=True))
     sensors = _sensors(top.table("sensors", required=True))
     danger = _danger(top.table("danger"))
-    static = tuple(_static(s) for s in top.tables("static"))
+    static = tuple(read_static(s) for s in top.tables("static"))
     pl = top.table("planner")
     threads, memory = 0, 8.0
     if pl is not None:
@@ -213,8 +218,9 @@ def parse_mobile_data(data: dict, path, overrides: dict | None = None) -> Mobile
             raise CellError(f"--threads {over['threads']}: must be >= 0")
         threads = over["threads"]
     if "max_sensors" in over:
-        if not 1 <= over["max_sensors"] <= 8:
-            raise CellError(f"--max-cameras {over['max_sensors']}: must be between 1 and 8 for a mobile cell")
+        if not 1 <= over["max_sensors"] <= budget.MOBILE_MAX_SENSORS:
+            raise CellError(f"--max-cameras {over['max_sensors']}: must be between 1 and {budget.MOBILE_MAX_SENSORS} "
+                            f"for a mobile cell")
         from dataclasses import replace
         sensors = replace(sensors, max_sensors=over["max_sensors"])
     if any(abs(v) > MAX_COORDINATE for v in mobile.arm_position):

@@ -40,14 +40,15 @@ def _print_summary(doc, out=None) -> None:
     print(f"cost J = {doc['cost']:.6g}; human fully seen in {seen} of {len(rows)} configurations", file=out)
 
 
-def plan(args, bar, write) -> int:
-    """``camplace plan`` for a mobile cell: writes plan.json (docs/formats.md)."""
+def plan(args, bar, write, cache=None) -> int:
+    """``camplace plan`` for a mobile cell: writes plan.json (docs/formats.md). ``cache``: the
+    CLI's disk cache (or None), which keeps the candidate scan."""
     from .pipeline import plan_document, plan_mobile
 
     _refuse(args, [("--visibility", "visibility", None), ("--optimizer", "optimizer", None),
                    ("--min-cameras", "min_cameras", False), ("--redundancy", "redundancy", 1),
                    ("--target-coverage", "target_coverage", None)])
-    run = plan_mobile(_spec(args), progress=bar)
+    run = plan_mobile(_spec(args), progress=bar, cache=cache)
     doc = plan_document(run)
     write(args.out, {"plan.json": doc})
     if bar:
@@ -62,7 +63,8 @@ def plan(args, bar, write) -> int:
                   f"{'proven optimal' if s['proven_optimal'] else 'not proven optimal'} ({s['method']}"
                   f"{'; ' + s['note'] if s['note'] else ''})")
         print(f"stop: {doc['stop_reason']}")
-        print(f"wrote {args.out / 'plan.json'} in {doc['timings_s']['total']:.1f} s ({doc['rays_cast']} rays)")
+        scan = "the scan read from the cache" if doc["scan_from_cache"] else f"{doc['rays_cast']} rays"
+        print(f"wrote {args.out / 'plan.json'} in {doc['timings_s']['total']:.1f} s ({scan})")
     return 0
 
 
@@ -84,10 +86,22 @@ def evaluate(args, bar, write) -> int:
     return 0
 
 
+def _duration(seconds: float) -> str:
+    """Seconds as a short reading: '45 s', '12 min', '3.2 h'."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def info(args, bar) -> int:
-    """``camplace info`` for a mobile cell: sizes, without tracing anything."""
+    """``camplace info`` for a mobile cell: sizes and the estimated peak memory and scan time
+    (:mod:`camplace.budget`), without tracing anything (only the URDF and its meshes are read)."""
+    from .. import budget
     from .human import human_states
     from .mounts import candidates
+    from .pipeline import mobile_counts
     from .robot import load_robot, robot_states
 
     spec = _spec(args)
@@ -95,6 +109,10 @@ def info(args, bar) -> int:
     cand = candidates(model, spec.sensors.mount)
     g = spec.grid.shape
     r, h = len(robot_states(spec.mobile)), len(human_states(spec.human))
+    counts = mobile_counts(spec, cand)
+    memory = budget.mobile_memory(counts)
+    stage = max(memory, key=memory.get)
+    scan_s = budget.mobile_scan_seconds(counts)
     res = spec.sensors.bundle_resolution
     print(f"cell            {spec.name}  ({spec.source})  [mobile manipulator]")
     print(f"workspace       {g[0]} x {g[1]} x {g[2]} = {spec.grid.size} cells of {spec.grid.voxel_size} m (robot frame)")
@@ -104,4 +122,10 @@ def info(args, bar) -> int:
     print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot geometry (states with the same arm joints share one)")
     print(f"sensor          {spec.sensors.hfov_deg}° x {spec.sensors.vfov_deg}°, {spec.sensors.width}x{spec.sensors.height}, "
           f"{spec.sensors.d_min}-{spec.sensors.d_max} m; up to {spec.sensors.max_sensors} sensors")
+    print(f"memory (est.)   {memory[stage] / 1e9:.2f} GB peak in the {stage} stage (limit {spec.memory_limit_gb:g} GB; "
+          f"{counts.human_bits} human cells estimated over {counts.configurations} configurations)")
+    print(f"time (est.)     candidate scan ≈ {_duration(scan_s)} with {counts.threads} threads; the sensor search "
+          f"stops within sensors.time_limit = {spec.sensors.time_limit:g} s per stage")
+    if memory[stage] > spec.memory_limit_gb * 1e9:
+        print(f"warning         the plan would be refused: {stage} stage over planner.memory_limit_gb")
     return 0

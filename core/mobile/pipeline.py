@@ -11,6 +11,7 @@ for bad input.
 from __future__ import annotations
 
 import math
+import os
 import resource
 import time
 from dataclasses import dataclass, replace
@@ -20,8 +21,12 @@ import numpy as np
 from ..errors import CellError
 from ..progress import report
 
-PLAN_FORMAT = "camplace-mobile-plan/1"
-EVALUATION_FORMAT = "camplace-mobile-evaluation/1"
+#: Formats of a mobile plan.json / evaluation.json (docs/formats.md), in the family of
+#: ``camplace.plan/1``; :func:`read_sensors` also reads files of the :data:`OLD_FORMATS`.
+PLAN_FORMAT = "camplace.mobile-plan/1"
+EVALUATION_FORMAT = "camplace.mobile-evaluation/1"
+#: The first names of these two formats (the same fields), still read as sensors.
+OLD_FORMATS = ("camplace-mobile-plan/1", "camplace-mobile-evaluation/1")
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,10 +51,50 @@ def _floor(grid) -> tuple:
     return np.asarray(box.vertices, float), np.asarray(box.faces, np.int64)
 
 
-def prepare_world(spec, progress=None, engine=None) -> World:
+def geometry_groups(states, static: bool) -> list:
+    """Robot state ids grouped by their geometry in the robot frame: states with the same arm
+    joints share occupancy, scene and distances (with ``static`` obstacles, which move relative
+    to the platform, the base pose must match too)."""
+    groups = {}
+    for r in range(len(states)):
+        key = tuple(np.round(states.joints[r], 9))
+        if static:
+            key += tuple(np.round(states.base[r], 9))
+        groups.setdefault(key, []).append(r)
+    return list(groups.values())
+
+
+def mobile_counts(spec, candidates=None, scenes=None):
+    """:class:`camplace.budget.MobileCounts` of a parsed mobile cell: the configurations and
+    human cells of ``scenes`` when given, else every robot × human state pair with the human
+    cells :func:`camplace.budget.human_cells_estimate` gives; the candidates' counts (0 without)."""
+    from .. import budget
+    from .human import body, human_states
+    from .robot import robot_states
+
+    states = robot_states(spec.mobile)
+    groups = len(geometry_groups(states, bool(spec.static)))
+    s = spec.sensors
+    if scenes is not None:
+        configs, bits = len(scenes.configs), scenes.n_bits
+    else:
+        configs = len(states) * len(human_states(spec.human))
+        volume = sum(math.pi * c.radius ** 2 * (c.z1 - c.z0) for c in body(spec.human, (0.0, 0.0, 0.0)))
+        bits = configs * budget.human_cells_estimate(volume, spec.grid.voxel_size)
+    return budget.MobileCounts(
+        cells=spec.grid.size, robot_states=len(states), groups=groups, configurations=configs, human_bits=bits,
+        positions=candidates.positions if candidates is not None else 0,
+        orientations=candidates.orientations if candidates is not None else 0,
+        bundle_resolution=s.bundle_resolution, max_sensors=s.max_sensors, hfov_deg=s.hfov_deg, vfov_deg=s.vfov_deg,
+        threads=spec.threads or os.cpu_count() or 1)
+
+
+def prepare_world(spec, progress=None, engine=None, model=None) -> World:
     """Robot states (FK), their occupancy R ∪ E, KSDF (eq. 19) and ray scenes; human cells and
-    scenes per collision-free configuration (P_rh)."""
-    from ..cell.cellfile import _static_mesh
+    scenes per collision-free configuration (P_rh). ``model``: the loaded robot, when the
+    caller has it already (else the URDF is loaded here)."""
+    from .. import budget
+    from ..cell.tables import static_mesh
     from ..cell.workcell import TriMesh
     from ..geometry.occupancy import static_occupancy
     from ..geometry.rays import RayEngine
@@ -68,14 +113,15 @@ def prepare_world(spec, progress=None, engine=None) -> World:
 
     t0 = time.perf_counter()
     engine = engine or RayEngine()
-    model = load_robot(spec.mobile, spec.base_dir)
+    model = model or load_robot(spec.mobile, spec.base_dir)
     states = robot_states(spec.mobile)
     hstates = human_states(spec.human)
-    if len(states) * len(hstates) > 100_000:
+    if len(states) * len(hstates) > budget.MOBILE_MAX_CONFIGURATIONS:
         raise CellError(f"mobile/human: {len(states)} robot x {len(hstates)} human states = "
-                        f"{len(states) * len(hstates)} configurations; at most 100,000 (use larger steps)")
+                        f"{len(states) * len(hstates)} configurations; at most {budget.MOBILE_MAX_CONFIGURATIONS:,} "
+                        f"(use a larger mobile.step or human.step)")
     poses = link_poses(model, states.joints)
-    static_world = [_static_mesh(s, spec.base_dir) for s in spec.static]
+    static_world = [static_mesh(s, spec.base_dir) for s in spec.static]
     grid = spec.grid
     centres = grid.flat_centers()
     samples = hazard_samples(model, states, spec.danger.resolution)
@@ -83,16 +129,7 @@ def prepare_world(spec, progress=None, engine=None) -> World:
     t1 = time.perf_counter()
     # States whose robot-frame geometry is the same (same arm joints; the floor does not move
     # relative to the platform, other static obstacles do) share occupancy, scene and distances.
-    keys = []
-    for r in range(len(states)):
-        key = tuple(np.round(states.joints[r], 9))
-        if static_world:
-            key += tuple(np.round(states.base[r], 9))
-        keys.append(key)
-    groups = {}
-    for r, key in enumerate(keys):
-        groups.setdefault(key, []).append(r)
-    group_list = list(groups.values())
+    group_list = geometry_groups(states, bool(static_world))
     built = {}
     ksdf = {}
     for g, members in enumerate(group_list):
@@ -184,38 +221,45 @@ class MobileRun:
     weights: tuple
     timings: dict
     peak_rss_mb: float
+    scan_cached: bool = False
 
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
+def plan_mobile(spec, progress=None, engine=None, cache=None) -> MobileRun:
     """Algorithm 1 (every candidate pose, P_valid) and algorithm 2 (the sensor count raised
-    until the human is fully visible) for a parsed mobile cell."""
-    from .human_visibility import pose_sets, scan, set_summary
+    until the human is fully visible) for a parsed mobile cell.
+
+    Each stage is refused before it allocates when :mod:`camplace.budget`'s estimate is over
+    ``planner.memory_limit_gb``. ``cache`` (a :class:`~camplace.io.cache.DiskCache`,
+    :class:`~camplace.io.cache.MemoryCache` or None) keeps the candidate scan
+    (:mod:`camplace.mobile.store`); ``progress(stage, done, total)`` may raise
+    :class:`~camplace.errors.Cancelled`."""
+    from .. import budget
+    from .human_visibility import pose_sets, set_summary
     from .mounts import candidates as make_candidates
+    from .robot import load_robot
     from .search import SearchInput, SearchResult, SensorSet, plan_sensors
+    from .store import cached_scan
 
     t0 = time.perf_counter()
-    world = prepare_world(spec, progress, engine)
-    cand = make_candidates(world.model, spec.sensors.mount)
+    model = load_robot(spec.mobile, spec.base_dir)
+    cand = make_candidates(model, spec.sensors.mount)
+    budget.check_mobile_stage("robot states", mobile_counts(spec, cand), spec.memory_limit_gb)
+    world = prepare_world(spec, progress, engine, model=model)
+    counts = mobile_counts(spec, cand, world.scenes)
+    budget.check_mobile_stage("scan", counts, spec.memory_limit_gb)
+    budget.check_mobile_stage("search", counts, spec.memory_limit_gb)
     t1 = time.perf_counter()
     scenes = with_candidates(world, cand)
     timings = dict(world.scenes.timings)
     timings["frustum_index"] = time.perf_counter() - t1
     w_hs, w_fa = _weights(spec, scenes)
     multi = spec.sensors.max_sensors > 1
-    if multi:
-        worst = (cand.poses * ((scenes.n_bits + 7) // 8) + cand.poses * scenes.n_bits
-                 + cand.positions * len(scenes.configs) * (scenes.cells // 8 + 1))
-        if worst > spec.memory_limit_gb * 1e9 / 2:
-            raise CellError(f"sensors.max_sensors = {spec.sensors.max_sensors}: the human-visibility bits of "
-                            f"{cand.poses} poses x {scenes.n_bits} human cells may need {worst / 1e9:.1f} GB, over half "
-                            f"of planner.memory_limit_gb = {spec.memory_limit_gb:g}; set max_sensors = 1 (best single "
-                            f"sensor) or use fewer configurations or orientations")
     t2 = time.perf_counter()
-    table = scan(scenes, keep_bits=multi, progress=progress)
+    table, scan_cached = cached_scan(spec, world, scenes, multi, cache, progress)
     timings["scan"] = time.perf_counter() - t2
     norm = len(scenes.configs) * scenes.cells
     valid = table.valid_index
@@ -279,19 +323,22 @@ def plan_mobile(spec, progress=None, engine=None) -> MobileRun:
             refs[label] = (int(valid[k]), set_summary(scenes, [pose_sets(scenes, int(valid[k]), cache)], w_hs, w_fa))
         result = replace(result, full_visibility=all(r["HS"] == 0 for r in summary["configurations"]))
     timings["total"] = time.perf_counter() - t0
-    return MobileRun(world, scenes, table, result, chosen, summary, refs, (w_hs, w_fa), timings, _peak_rss_mb())
+    return MobileRun(world, scenes, table, result, chosen, summary, refs, (w_hs, w_fa), timings, _peak_rss_mb(),
+                     scan_cached)
 
 
 def evaluate_mobile(spec, sensors, progress=None, engine=None) -> MobileRun:
     """Per configuration HV/HS/FA and the cost J of given sensors: ``sensors`` a list of
     (link, position (3,) m in the link frame, rotation (3, 3) in the link frame)."""
+    from .. import budget
     from .human_visibility import pose_sets, set_summary
     from .mounts import Candidates
 
     t0 = time.perf_counter()
-    world = prepare_world(spec, progress, engine)
     if not sensors:
         raise CellError("--cameras: no sensors to evaluate")
+    budget.check_mobile_stage("robot states", mobile_counts(spec), spec.memory_limit_gb)
+    world = prepare_world(spec, progress, engine)
     for link, _, _ in sensors:
         if link not in world.model.meshes:
             raise CellError(f"--cameras: sensor mount link {link!r} is not a link of this robot; links: {list(world.model.links)}")
@@ -412,6 +459,7 @@ def plan_document(run: MobileRun) -> dict:
                                     "cost_per_robot_state": _per_robot_state(summ, *run.weights, run.scenes.cells)}
                             for label, (pose, summ) in run.references.items()},
         "rays_cast": int(t.rays),
+        "scan_from_cache": bool(run.scan_cached),
         "timings_s": {k: round(float(v), 3) for k, v in run.timings.items()},
         "peak_rss_mb": round(run.peak_rss_mb, 1),
         "versions": versions(),
@@ -443,7 +491,7 @@ def read_sensors(path) -> list:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CellError(f"--cameras {path}: not a readable JSON file ({' '.join(str(exc).split())}); give a mobile plan.json") from None
-    if not isinstance(doc, dict) or doc.get("format") not in (PLAN_FORMAT, EVALUATION_FORMAT):
+    if not isinstance(doc, dict) or doc.get("format") not in (PLAN_FORMAT, EVALUATION_FORMAT) + OLD_FORMATS:
         raise CellError(f"--cameras {path}: not a mobile plan (format {doc.get('format') if isinstance(doc, dict) else None!r}); "
                         f"give the plan.json that camplace plan wrote for a mobile cell")
     out = []
