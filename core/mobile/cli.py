@@ -97,35 +97,28 @@ def _duration(seconds: float) -> str:
 
 def info(args, bar) -> int:
     """``camplace info`` for a mobile cell: sizes and the estimated peak memory and scan time
-    (:mod:`camplace.budget`), without tracing anything (only the URDF and its meshes are read)."""
-    from .. import budget
-    from .human import human_states
-    from .mounts import candidates
-    from .pipeline import mobile_counts
-    from .robot import load_robot, robot_states
+    (:func:`camplace.mobile.pipeline.mobile_info`), without tracing anything."""
+    from .pipeline import mobile_info
 
     spec = _spec(args)
-    model = load_robot(spec.mobile, spec.base_dir)
-    cand = candidates(model, spec.sensors.mount)
+    i = mobile_info(spec)
     g = spec.grid.shape
-    r, h = len(robot_states(spec.mobile)), len(human_states(spec.human))
-    counts = mobile_counts(spec, cand)
-    memory = budget.mobile_memory(counts)
-    stage = max(memory, key=memory.get)
-    scan_s = budget.mobile_scan_seconds(counts)
-    res = spec.sensors.bundle_resolution
+    s = spec.sensors
+    res = s.bundle_resolution
     print(f"cell            {spec.name}  ({spec.source})  [mobile manipulator]")
     print(f"workspace       {g[0]} x {g[1]} x {g[2]} = {spec.grid.size} cells of {spec.grid.voxel_size} m (robot frame)")
-    print(f"states          {r} robot x {h} human = {r * h} configurations (before collisions are removed)")
-    print(f"candidates      {cand.positions} positions x {cand.orientations} orientations = {cand.poses} poses "
-          f"on {list(spec.sensors.mount.links)}")
-    print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot geometry (states with the same arm joints share one)")
-    print(f"sensor          {spec.sensors.hfov_deg}° x {spec.sensors.vfov_deg}°, {spec.sensors.width}x{spec.sensors.height}, "
-          f"{spec.sensors.d_min}-{spec.sensors.d_max} m; up to {spec.sensors.max_sensors} sensors")
-    print(f"memory (est.)   {memory[stage] / 1e9:.2f} GB peak in the {stage} stage (limit {spec.memory_limit_gb:g} GB; "
-          f"{counts.human_bits} human cells estimated over {counts.configurations} configurations)")
-    print(f"time (est.)     candidate scan ≈ {_duration(scan_s)} with {counts.threads} threads; the sensor search "
-          f"stops within sensors.time_limit = {spec.sensors.time_limit:g} s per stage")
-    if memory[stage] > spec.memory_limit_gb * 1e9:
-        print(f"warning         the plan would be refused: {stage} stage over planner.memory_limit_gb")
+    print(f"states          {i.robot_states} robot x {i.human_states} human = {i.robot_states * i.human_states} "
+          f"configurations (before collisions are removed)")
+    print(f"candidates      {i.positions} positions x {i.orientations} orientations = {i.positions * i.orientations} "
+          f"poses on {list(s.mount.links)}")
+    print(f"ray bundle      6 x {res}^2 = {6 * res * res} rays per position and robot geometry (states with the same "
+          f"arm joints share one)")
+    print(f"sensor          {s.hfov_deg}° x {s.vfov_deg}°, {s.width}x{s.height}, {s.d_min}-{s.d_max} m; "
+          f"up to {s.max_sensors} sensors")
+    print(f"memory (est.)   {i.memory_bytes / 1e9:.2f} GB peak in the {i.peak_stage} stage (limit {spec.memory_limit_gb:g} "
+          f"GB; {i.human_cells} human cells estimated over {i.configurations} configurations)")
+    print(f"time (est.)     candidate scan ≈ {_duration(i.scan_seconds)} with {i.threads} threads; the sensor search "
+          f"is limited to sensors.time_limit = {s.time_limit:g} s per sensor count")
+    if i.memory_bytes > spec.memory_limit_gb * 1e9:
+        print(f"warning         the plan would be refused: {i.peak_stage} stage over planner.memory_limit_gb")
     return 0

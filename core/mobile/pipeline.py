@@ -89,6 +89,41 @@ def mobile_counts(spec, candidates=None, scenes=None):
         threads=spec.threads or os.cpu_count() or 1)
 
 
+@dataclass(frozen=True)
+class MobileInfo:
+    """Sizes and estimates of a mobile cell, as ``camplace info`` prints them: states, candidate
+    positions × orientations, the configurations and human cells the estimate assumes, the
+    estimated peak memory (bytes) and its stage, the scan's estimated seconds with ``threads``."""
+
+    robot_states: int
+    human_states: int
+    positions: int
+    orientations: int
+    configurations: int
+    human_cells: int
+    memory_bytes: int
+    peak_stage: str
+    memory_per_stage: dict
+    scan_seconds: float
+    threads: int
+
+
+def mobile_info(spec) -> MobileInfo:
+    """:class:`MobileInfo` of a parsed mobile cell (reads the URDF and its meshes, traces nothing)."""
+    from .. import budget
+    from .human import human_states
+    from .mounts import candidates
+    from .robot import load_robot, robot_states
+
+    cand = candidates(load_robot(spec.mobile, spec.base_dir), spec.sensors.mount)
+    counts = mobile_counts(spec, cand)
+    memory = budget.mobile_memory(counts)
+    stage = max(memory, key=memory.get)
+    return MobileInfo(len(robot_states(spec.mobile)), len(human_states(spec.human)), cand.positions,
+                      cand.orientations, counts.configurations, counts.human_bits, memory[stage], stage, memory,
+                      budget.mobile_scan_seconds(counts), counts.threads)
+
+
 def prepare_world(spec, progress=None, engine=None, model=None) -> World:
     """Robot states (FK), their occupancy R ∪ E, KSDF (eq. 19) and ray scenes; human cells and
     scenes per collision-free configuration (P_rh). ``model``: the loaded robot, when the
