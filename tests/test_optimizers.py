@@ -11,6 +11,7 @@ from camplace.cell.cellfile import load_cell
 from camplace.cli import main
 from camplace.selection.optimizers import (Anneal, Exact, LazyGreedy, LocalSearch, OrientationGreedy, PaperGreedy,
                                  coverage_matrix, lazy_greedy_poses, pruned_candidates)
+from camplace.cell.camera import look_at, pose_from_vectors
 from camplace.selection.orientations import all_candidate_poses
 from camplace.pipeline import plan_cell, plan_files
 from camplace.selection.registry import builtin_optimizers
@@ -132,28 +133,78 @@ def test_exact_beats_all_on_one_matrix(runs):
         assert value >= ex.coverage - 1e-9
 
 
-def test_paper_greedy_unchanged_but_new_fields(runs):
+def _reference_paper_greedy(prepared, weights, k, target):
+    """Fig. 9 of Oščádal et al. 2023 written out: each round aims every candidate at the
+    importance centre of gravity (m) of the unseen pairs, scores it with ``prepared.seen``, takes
+    the first best and zeroes what it sees. [(candidate, pose, gain, coverage)]."""
+    support, grid = prepared.support, prepared.cell.grid
+    centres = grid.centers_of(support.voxels)                 # (S, 3) m: the voxel of every pair
+    remaining = np.asarray(weights, np.float64).copy()
+    total = remaining.sum()
+    out = []
+    for _ in range(k):
+        if remaining.sum() <= 0:
+            break
+        centre = (centres * remaining[:, None]).sum(axis=0) / remaining.sum()
+        poses = [look_at(c, centre) for c in prepared.candidates]
+        seen = prepared.seen(poses, rows=list(range(len(poses))))
+        scores = seen.astype(np.float64) @ remaining
+        best = int(np.argmax(scores))
+        if scores[best] <= 0:
+            break
+        gain = remaining[seen[best]].sum() / total
+        remaining[seen[best]] = 0.0
+        out.append((best, poses[best], gain, 1.0 - remaining.sum() / total))
+        if out[-1][3] >= target - 1e-12:
+            break
+    return out
+
+
+def test_paper_greedy_equals_a_reference_greedy():
+    cell = load_cell(CELL, {"threads": 2, "max_cameras": 3, "target_coverage": 1.0})
+    run = plan_cell(cell, PaperGreedy(bound=False))
+    weights = run.prepared.support.gather(run.importance.importance).astype(np.float64)
+    reference = _reference_paper_greedy(run.prepared, weights, 3, 1.0)
+    assert len(reference) == len(run.plan.cameras) == 3
+    for cam, (candidate, pose, gain, coverage) in zip(run.plan.cameras, reference):
+        assert cam.candidate == candidate
+        for a, b in ((cam.pose.position, pose.position), (cam.pose.forward, pose.forward), (cam.pose.up, pose.up)):
+            assert np.allclose(a, b, atol=1e-12)
+        assert cam.gain == pytest.approx(gain, abs=1e-12) and cam.coverage == pytest.approx(coverage, abs=1e-12)
+    # each camera adds less than the one before
+    assert reference[0][2] >= reference[1][2] >= reference[2][2] > 0
+
+
+def test_paper_greedy_bound_adds_fields_only(runs):
     cell = runs["paper-greedy"].cell
     prepared = runs["paper-greedy"].prepared
-    old = plan(prepared, optimizer=PaperGreedy(bound=False))
-    new = runs["paper-greedy"].plan
-    assert [c.candidate for c in old.cameras] == [c.candidate for c in new.cameras]
-    assert [c.pose for c in old.cameras] == [c.pose for c in new.cameras]
-    assert old.coverage == new.coverage and old.stop_reason == new.stop_reason
+    without = plan(prepared, optimizer=PaperGreedy(bound=False))
+    with_bound = runs["paper-greedy"].plan
+    assert [c.candidate for c in without.cameras] == [c.candidate for c in with_bound.cameras]
+    assert [c.pose for c in without.cameras] == [c.pose for c in with_bound.cameras]
+    assert without.coverage == with_bound.coverage and without.stop_reason == with_bound.stop_reason
     from camplace.io.export import plan_document
-    a, b = plan_document(cell, old), plan_document(cell, new)
+    a, b = plan_document(cell, without), plan_document(cell, with_bound)
     for d in (a, b):
         d.pop("timings_s")
-    assert a["upper_bound"] is None and b["upper_bound"] is not None
+    assert a["upper_bound"] is None and a["single_failure_coverage"] is None
+    assert b["upper_bound"]["value"] >= b["coverage"] - 1e-9 and 0 <= b["single_failure_coverage"] <= b["coverage"]
     extra = set(b) - set(a)
-    assert {k for k in a if a[k] != b[k]} <= {"upper_bound", "single_failure_coverage"} and extra <= {"optimizer_details"}
+    assert {k for k in a if a[k] != b[k]} == {"upper_bound", "single_failure_coverage"} and extra <= {"optimizer_details"}
 
 
 def test_redundancy_option():
     cell = load_cell(CELL, {"threads": 2, "max_cameras": 3, "target_coverage": 1.0})
     run = plan_cell(cell, LazyGreedy(max_rows=ROWS, redundancy=2))
     doc = plan_files(run)["plan.json"]
-    assert doc["redundant_coverage"]["k"] == 2 and 0 <= doc["redundant_coverage"]["value"] <= doc["coverage"] + 1e-9
+    assert doc["redundant_coverage"]["k"] == 2 and len(doc["cameras"]) == 3
+    # recount from plan.json's cameras: the importance seen by at least 2 of them
+    poses = [pose_from_vectors(c["position"], c["forward"], c["up"]) for c in doc["cameras"]]
+    seen = run.prepared.seen(poses)
+    w = run.prepared.support.gather(run.importance.importance).astype(np.float64)
+    twice = w[seen.sum(axis=0) >= 2].sum() / w.sum()
+    assert doc["redundant_coverage"]["value"] == pytest.approx(twice, abs=1e-6)
+    assert 0 < twice < doc["coverage"]                      # some pairs are seen twice, not all that are seen
 
 
 @pytest.mark.parametrize("name", ["orientation-greedy", "lazy-greedy", "anneal"])
@@ -170,7 +221,8 @@ def test_cli_optimizers(tmp_path, capsys, name):
 def test_cli_paper_greedy_prints_bound(tmp_path, capsys):
     code = main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--no-cache"])
     out = capsys.readouterr()
-    assert code == 0, out.err and "bound: within" in out.out
+    assert code == 0, out.err
+    assert "bound: within" in out.out and "of the best possible with these candidates" in out.out
     doc = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert doc["optimizer"] == "paper-greedy" and doc["upper_bound"]["kind"]
 
