@@ -12,6 +12,7 @@ import copy
 import math
 import tempfile
 import tomllib
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -128,34 +129,35 @@ def cell_dir(tmp_path_factory):
     return folder
 
 
-COUNTS = {"examples": 0, "parsed": 0, "built": 0, "refused": 0}
+def _load_mutated(cell_dir, data) -> str:
+    """Mutate the arm2 cell 1-4 times, parse it and sometimes build it; the outcome
+    ("refused", "parsed", "build_refused" or "built"). Anything but a CellError with a one-line
+    message fails."""
+    doc = copy.deepcopy(BASE)
+    for _ in range(data.draw(st.integers(1, 4), label="mutations")):
+        doc = _mutate(doc, data)
+    try:
+        spec = parse_cell_data(doc, cell_dir / "cell.toml")
+    except CellError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return "refused"
+    assert isinstance(spec, CellSpec)
+    if not data.draw(st.integers(0, 7), label="build?") == 0 or spec.steps > 60 or spec.grid.size > 100_000:
+        return "parsed"
+    try:
+        cell = build_workcell(spec)
+    except CellError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return "build_refused"
+    assert isinstance(cell, Workcell) and cell.steps == spec.steps
+    return "built"
 
 
 @settings(max_examples=2000, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_mutated_cells_load_or_raise_cell_error(cell_dir, data):
-    doc = copy.deepcopy(BASE)
-    for _ in range(data.draw(st.integers(1, 4), label="mutations")):
-        doc = _mutate(doc, data)
-    COUNTS["examples"] += 1
-    try:
-        spec = parse_cell_data(doc, cell_dir / "cell.toml")
-    except CellError as exc:
-        COUNTS["refused"] += 1
-        assert str(exc) and "\n" not in str(exc)
-        return
-    assert isinstance(spec, CellSpec)
-    COUNTS["parsed"] += 1
-    if not data.draw(st.integers(0, 7), label="build?") == 0 or spec.steps > 60 or spec.grid.size > 100_000:
-        return
-    try:
-        cell = build_workcell(spec)
-    except CellError as exc:
-        assert str(exc) and "\n" not in str(exc)
-        return
-    assert isinstance(cell, Workcell) and cell.steps == spec.steps
-    COUNTS["built"] += 1
+    _load_mutated(cell_dir, data)
 
 
 @settings(max_examples=300, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -177,9 +179,17 @@ def test_damaged_cell_files_load_or_raise_cell_error(tmp_path_factory, cut, junk
     assert isinstance(spec, CellSpec)
 
 
-def test_fuzz_reached_every_outcome():
-    """The mutation test above ran (same module, earlier) and hit refusals, parses and builds."""
-    if COUNTS["examples"] == 0:
-        pytest.skip("run together with test_mutated_cells_load_or_raise_cell_error")
-    print(COUNTS)
-    assert COUNTS["refused"] > 0 and COUNTS["parsed"] > 0 and COUNTS["built"] > 0, COUNTS
+def test_fuzz_reached_every_outcome(cell_dir):
+    """The mutations are not all refused or all accepted: a fixed, derandomized run of its own
+    reaches refusals, parses and complete builds, so the property above tests the loader deep."""
+    outcomes = Counter()
+
+    @settings(max_examples=300, deadline=None, database=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(data=st.data())
+    def run(data):
+        outcomes[_load_mutated(cell_dir, data)] += 1
+
+    run()
+    print(dict(outcomes))
+    assert outcomes["refused"] > 0 and outcomes["parsed"] > 0 and outcomes["built"] > 0, dict(outcomes)
