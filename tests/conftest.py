@@ -1,5 +1,8 @@
-"""Shared builders for small, hand-checkable work cells."""
+"""Shared builders for small, hand-checkable work cells, the fixtures several test files use,
+and ``--order``: run the tests of each file reversed or shuffled, to show that none depends on
+another having run first (``pytest tests --order shuffle:7``)."""
 
+import random
 import shutil
 from pathlib import Path
 
@@ -7,6 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from camplace.cell.cellfile import load_cell
 from camplace.geometry.grid import Grid
 from camplace.cell.workcell import HazardBody, MountVolume, PlannerSettings, TriMesh, Workcell
 
@@ -41,6 +45,49 @@ def data_dir():
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: a test of 30 s or more (runs by default; -m 'not slow' skips it)")
+
+
+def pytest_addoption(parser):
+    parser.addoption("--order", default="file", metavar="ORDER",
+                     help="the order of the tests inside each file: 'file' (as collected), 'reverse', or "
+                          "'shuffle[:SEED]'; files keep their order, so module fixtures are set up once")
+
+
+def pytest_collection_modifyitems(config, items):
+    order = config.getoption("--order", "file")
+    if order == "file":
+        return
+    kind, _, seed = order.partition(":")
+    if kind not in ("reverse", "shuffle") or (seed and not seed.isdigit()) or (kind == "reverse" and seed):
+        raise pytest.UsageError(f"--order {order}: use 'file', 'reverse' or 'shuffle[:SEED]' (SEED a whole number)")
+    rng = random.Random(int(seed or 0))
+    files = {}
+    for item in items:
+        files.setdefault(item.path, []).append(item)
+    items[:] = [item for group in files.values()
+                for item in (group[::-1] if kind == "reverse" else rng.sample(group, len(group)))]
+
+
+@pytest.fixture(scope="module")
+def coarse(request):
+    """(cell, prepared, importance) of the module's ``COARSE`` cell file, planned with 2 threads."""
+    from camplace.stages import importance_for, prepare
+
+    path = getattr(request.module, "COARSE", None)
+    if path is None:
+        raise pytest.UsageError(f"{request.module.__name__}: the coarse fixture needs COARSE = <cell file> in the module")
+    cell = load_cell(path, {"threads": 2})
+    prepared = prepare(cell)
+    return cell, prepared, importance_for(prepared)
+
+
+@pytest.fixture(scope="module")
+def planned(coarse):
+    """paper-greedy's plan of :func:`coarse`: at most 3 cameras, target coverage 1.0."""
+    from camplace.stages import plan
+
+    _, prepared, imp = coarse
+    return plan(prepared, imp, max_cameras=3, target_coverage=1.0)
 
 
 def arm2_variant(tmp_path, old, new, name="cell.toml"):

@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from camplace.cell.cellfile import load_cell
-from camplace.stages import candidate_positions, importance_for, plan, prepare
+from camplace.stages import candidate_positions
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_scenes" / "panda_cell"
 sys.path.insert(0, str(SCENE))
@@ -20,19 +20,6 @@ import panda_waypoints  # noqa: E402
 COARSE = SCENE / "cell_coarse.toml"
 if not panda_waypoints.urdf_path().is_file():
     pytest.skip("the Panda cell needs example-robot-data (pip install '.[test]')", allow_module_level=True)
-
-
-@pytest.fixture(scope="module")
-def coarse():
-    cell = load_cell(COARSE, {"threads": 2})
-    prepared = prepare(cell)
-    return cell, prepared, importance_for(prepared)
-
-
-@pytest.fixture(scope="module")
-def planned(coarse):
-    _, prepared, imp = coarse
-    return plan(prepared, imp, max_cameras=3, target_coverage=1.0)
 
 
 def test_waypoints_reach_the_beads():

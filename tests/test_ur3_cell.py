@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from camplace.cell.cellfile import load_cell
-from camplace.stages import candidate_positions, importance_for, plan, prepare
+from camplace.stages import candidate_positions
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_scenes" / "ur3_cell"
 sys.path.insert(0, str(SCENE))
@@ -26,20 +26,6 @@ except FileNotFoundError:
     pytest.skip("the UR3 cell needs example-robot-data (pip install '.[test]')", allow_module_level=True)
 
 COARSE = SCENE / "cell_coarse.toml"
-
-
-@pytest.fixture(scope="module")
-def coarse():
-    cell = load_cell(COARSE, {"threads": 2})
-    prepared = prepare(cell)
-    imp = importance_for(prepared)
-    return cell, prepared, imp
-
-
-@pytest.fixture(scope="module")
-def planned(coarse):
-    _, prepared, imp = coarse
-    return plan(prepared, imp, max_cameras=3, target_coverage=1.0)
 
 
 def test_tool_reaches_every_station():
