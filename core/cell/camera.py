@@ -199,7 +199,7 @@ def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
     Bar-Itzhack's method, as trimesh's ``quaternion_from_matrix`` does it (the values agree to
     the last bits, tests/test_quaternions.py): the eigenvector of the largest eigenvalue of a
     symmetric 4×4 matrix, robust for a rotation that is not quite orthogonal. Written here
-    because importing trimesh takes about a second that writing a plan should not cost.
+    because importing trimesh is slow, and writing a plan should not wait for it.
     """
     m = np.asarray(rot, float)[:3, :3]
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m

@@ -208,8 +208,8 @@ def check_kinematic_tree(root, path: Path, where: str = "robot.urdf") -> str:
                             f"kinematic loop, and a URDF must be a tree; remove one of the two joints "
                             f"(closed chains are not supported)")
         parent_joint[child] = (name, parent)
-    # Every link has at most one parent now: walking up from each link either ends at a root or
-    # comes back to a link already on the walk, which is a loop.
+    # Past the check above every link has at most one parent: walking up from each link either
+    # ends at a root or comes back to a link already on the walk, which is a loop.
     done = set()
     for start in links:
         walk, link = [], start

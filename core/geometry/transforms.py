@@ -10,7 +10,7 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
     That is trimesh's static-axes ``sxyz`` Euler convention.
     """
-    # Imported on use: importing trimesh costs about a second that a cached re-plan never needs.
+    # Imported on use: importing trimesh is slow, and a cached re-plan never needs it.
     from trimesh.transformations import euler_matrix
 
     return euler_matrix(roll, pitch, yaw, "sxyz")[:3, :3]

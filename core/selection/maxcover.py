@@ -400,8 +400,9 @@ def _model(m, k, r, integer, time_limit, memory_limit_bytes=None):
         if r >= 2:
             integrality[n:] = int(highspy.HighsVarType.kInteger)
     if integer and nnz > _PRESOLVE_MAX_NNZ:
-        # measured: on N=2000, G=50,000 (30M entries) the MIP presolve ran ~400 s past a 60 s
-        # limit; without it the overrun was ~40 s
+        # HiGHS' MIP presolve of a programme this large does not watch the time limit and
+        # overruns it many times over (docs/optimizers.md, "exact"); without presolve the
+        # solver stops close to the limit
         h.setOptionValue("presolve", "off")
     status = h.passModel(n + g, g + 1, nnz, int(highspy.MatrixFormat.kColwise),
                          int(highspy.ObjSense.kMaximize), 0.0, cost, col_lower, col_upper,

@@ -96,9 +96,9 @@ def _dask():
 
 
 #: Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which also switches off glibc's
-#: adaptive mmap threshold: every large temporary array is then mapped and unmapped afresh.
-#: Measured on the UR3 cell, one scoring round's per-step rows inside such a worker: 1.8 s CPU,
-#: 1.3 s with the variable unset (as in a plain process). Local clusters unset it.
+#: adaptive mmap threshold: every large temporary array is then mapped and unmapped afresh,
+#: which slows a worker's per-step scoring rows (docs/distributed.md, "Allocator setting").
+#: Local clusters unset it, as a plain process has it.
 _WORKER_ENV = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 

@@ -39,7 +39,7 @@ def _compact(vertices: np.ndarray, faces: np.ndarray):
     coincide at every step.
 
     Mesh files often repeat each vertex per triangle (STL), and embreex copies vertices in a
-    slow loop: merging cut the UR3's per-step scene build from 100 to 43 ms. The triangles
+    slow loop, so fewer vertices make every per-step scene build shorter. The triangles
     are the same floats, so every ray gives the same answer. Checked step by step, so no
     (T, V, 3) temporary is made for a big mesh.
     """
@@ -115,7 +115,7 @@ class MeshObstacles:
         """The static scene (static meshes and hazard bodies that never move), or None.
 
         Built on first use: a re-plan whose sight-line table comes from the cache never casts
-        a ray, and merging and building the meshes took it 0.6 s."""
+        a ray, so it does not pay for merging and building the meshes."""
         with self._lock:
             if not self._static_built:
                 self._ensure_split()

@@ -122,7 +122,8 @@ def reachable_bricks(positions: np.ndarray, brick_mid: np.ndarray, brick_radius:
         # carry a far larger margin (obstacles.SPHERE_MARGIN), so nothing Embree could hit
         # is ruled out.
         # einsum's own loop, not BLAS: a multithreaded BLAS on this thin product (inner size
-        # 5) in our worker threads measured 20x slower than one core doing it alone.
+        # 5), called from our worker threads, spins its threads against ours and is far slower
+        # than one core doing it alone.
         meets = np.einsum("kj,jn->kn", x, y, optimize=False) >= np.float32(-1e-5)
         meets &= (dist_b + brick_radius).astype(np.float32)[:, None] >= (dist_s - r).astype(np.float32)[None, :]
         out[i] = meets.reshape(k, n_g, n_t).any(axis=1)
@@ -150,9 +151,9 @@ def _lines_near_hazard(reach_row: np.ndarray, by_brick: np.ndarray, starts: np.n
 class _LineLayout:
     """How the sight lines to one support are grouped: the bricks of :func:`voxel_bricks`, the
     per-line arrays' columns in brick order (the lines of one brick side by side, so gathering
-    them stays in cache: 2-3x faster than union order) and, per step, the step's pairs by
-    brick. Depends only on the support, so it is kept with the obstacles (see
-    :func:`_line_layout`) and a live camera move does not pay its ~0.1 s (UR3) again."""
+    them stays in cache, unlike union order) and, per step, the step's pairs by brick. Depends
+    only on the support, so it is kept with the obstacles (see :func:`_line_layout`) and a live
+    camera move does not build it again."""
 
     def __init__(self, grid, support: Support, slack: float):
         self.slack = slack
@@ -235,7 +236,7 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
     blocks = [slice(b, min(b + block, n_pos)) for b in range(0, n_pos, block)]
     slack = float(np.linalg.norm(geometry.samples, axis=1).max()) if len(geometry.samples) else 0.0
     layout = _line_layout(geometry, grid, support, slack)
-    brick_of, brick_mid, brick_radius = layout.brick_of, layout.brick_mid, layout.brick_radius
+    brick_mid, brick_radius = layout.brick_mid, layout.brick_radius
     column = layout.column
     centers_cols = centers_u[layout.order]
     spheres = _padded_spheres(geometry, steps)
@@ -281,7 +282,7 @@ def occlusion_table(cell: Workcell, support: Support, positions: np.ndarray, thr
 
             def hazard_block(sl, pu=pu, cols=cols, by_brick=by_brick, starts=starts, scene=scene, i=i):
                 # np.take and flat (1-D) indices throughout: numpy's [:, index] and 2-D fancy
-                # indexing of these wide arrays measured several times slower.
+                # indexing of these wide arrays are several times slower.
                 clear = np.take(clear_u[sl], cols, axis=1)
                 if scene is not None:
                     cand, pair = _lines_near_hazard(reach_bits[sl, i], by_brick, starts)
@@ -387,13 +388,14 @@ def score_terms(cell: Workcell, support: Support, table: OcclusionTable, pose_se
         t, live_bytes, pick, columns, w_live = step
         # Unpack only the bytes that hold live pairs (after a devaluation most pairs are 0),
         # gathered with np.take; the frustum columns by a row gather of the transposed masks:
-        # numpy's [:, index] on a wide array measured 10x slower (most of a round's time).
+        # numpy's [:, index] on a wide array is many times slower, and this gather is most of
+        # a round's work.
         packed = table.bits[t if index is None else index[t]]
         if len(live_bytes) != packed.shape[1]:
             packed = np.take(packed, live_bytes, axis=1)
-        # [:, pick] and the transposed gather both give column-major matrices, as the first
-        # version's were: BLAS sums a column-major product in its own order, and these sums
-        # (and so the greedy's tie-breaks) must stay what they were.
+        # [:, pick] and the transposed gather both give column-major matrices: BLAS sums a
+        # column-major product in its own order, and the greedy's tie-breaks (the plans of
+        # tests/test_snapshots.py) rest on the sums in that order.
         bits = np.unpackbits(packed, axis=1).view(bool)[:, pick]
         return t, [(bits & f_t[columns].T).astype(np.float32) @ w_live for f_t in frus_t]
 
@@ -511,8 +513,8 @@ def score_orientations_shared(cell: Workcell, support: Support, table: Occlusion
             # within its rounding error of a plane are decided again in float64, so the result
             # is the float64 test's.
             # einsum without optimize runs its own loop, not a BLAS call: this runs in our worker
-            # threads, and a multithreaded BLAS on these small products is ten times slower on
-            # a loaded machine (its threads spin against ours).
+            # threads, and a multithreaded BLAS on these small products is far slower on a
+            # loaded machine (its threads spin against ours).
             worst = np.einsum("ki,in->kn", planes32[c, 0], d32, optimize=False)
             for p in range(1, 6):
                 np.maximum(worst, np.einsum("ki,in->kn", planes32[c, p], d32, optimize=False), out=worst)
