@@ -32,7 +32,9 @@ def test_plan_writes_schema_files(tmp_path, capsys):
     assert doc["format"] == "camplace.plan/1" and doc["visibility"] == "embree"
     assert set(doc["camera_model"]) == {"name", "hfov_deg", "vfov_deg", "width", "height", "near", "far"}
     cams = doc["cameras"]
-    assert 1 <= len(cams) <= 3
+    # arm2 (max 3 cameras, target 0.999): two cameras leave 0.3 % unseen, the third reaches the target
+    assert len(cams) == 3 and doc["stop_reason"] == "target"
+    assert sum(c["gain"] for c in cams) == pytest.approx(doc["coverage"], abs=1e-8)
     for cam in cams:
         assert set(cam) >= {"name", "position", "forward", "up", "quaternion_wxyz", "gain", "coverage"}
         assert np.linalg.norm(cam["quaternion_wxyz"]) == pytest.approx(1.0)
@@ -47,6 +49,9 @@ def test_plan_writes_schema_files(tmp_path, capsys):
         assert np.all(z["importance"][z["occupied"]] == 0)
         assert np.all(z["velocity"][~z["occupied"]] == 0)
         assert z["times"].shape == (12,) and z["origin"].shape == (3,)
+        # the coverage is the per-step coverage weighted by each step's importance
+        per_step = z["importance"].reshape(12, -1).sum(axis=1, dtype=np.float64)
+    assert np.dot(doc["coverage_per_step"], per_step) / per_step.sum() == pytest.approx(doc["coverage"], abs=1e-6)
 
 
 def _strip(doc):

@@ -59,6 +59,12 @@ def test_each_plans_monotone_and_bounded(runs, name):
     assert doc["optimizer"] == name
     b = doc["upper_bound"]
     assert b["value"] >= doc["coverage"] - 1e-9 and b["value"] <= 1.0 and b["within_pct"] >= 0 and b["kind"] and b["over"]
+    # single-failure coverage recounted: the worst coverage of the plan with one camera dropped
+    prepared = runs[name].prepared
+    w = prepared.support.gather(runs[name].importance.importance).astype(np.float64)
+    seen = prepared.seen([c.pose for c in p.cameras])
+    worst = min((w[np.delete(seen, i, axis=0).any(axis=0)].sum() / w.sum() for i in range(len(seen))), default=0.0)
+    assert doc["single_failure_coverage"] == pytest.approx(worst if len(seen) > 1 else 0.0, abs=1e-8)
     assert 0 <= doc["single_failure_coverage"] <= doc["coverage"] + 1e-9
     json.dumps(doc, allow_nan=False)
 

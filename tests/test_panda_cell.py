@@ -72,7 +72,7 @@ def test_candidates_in_both_mount_volumes(coarse, planned):
     assert {int(prepared.candidate_volume[c.candidate]) for c in planned.cameras} <= {0, 1}
 
 
-def test_plan_rises_to_the_target(planned):
+def test_plan_rises_to_the_target(coarse, planned):
     cumulative = [c.coverage for c in planned.cameras]
     assert 1 <= len(cumulative) <= 3
     assert all(c.gain > 0 for c in planned.cameras)
@@ -84,6 +84,9 @@ def test_plan_rises_to_the_target(planned):
     assert planned.coverage >= 0.995
     cps = planned.coverage_per_step
     assert np.all((cps >= 0) & (cps <= 1.0 + 1e-12))
+    # the coverage is the per-step coverage weighted by each step's importance
+    per_step = coarse[2].importance.reshape(len(cps), -1).sum(axis=1, dtype=np.float64)
+    assert np.dot(cps, per_step) / per_step.sum() == pytest.approx(planned.coverage, abs=1e-9)
 
 
 def test_full_cell_size():
