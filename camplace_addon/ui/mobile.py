@@ -1,10 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Mobile manipulators in Blender (Stähr et al. 2014): plan or load, then show it on the timeline.
 
-- **Plan** (``camplace.mobile.pipeline``): runs the same :func:`core.mobile.pipeline.plan_mobile` as
-  ``camplace plan`` on a mobile cell file; the links sensors may be mounted on are the cell's
-  ``[sensors].links`` unless the operator's *Mount links* names others. Writes ``plan.json`` to
-  the output folder (atomically, as the command line) and then loads it.
+- **Plan** (``camplace.mobile_plan``): runs the same :func:`core.mobile.pipeline.plan_mobile` as
+  ``camplace plan`` on a mobile cell file, in a worker thread (:class:`camplace_addon.jobs.JobOperator`:
+  a progress bar, Esc cancels, one undo step; a failed or cancelled run leaves the scene and the
+  output folder as they were). The candidate scan goes through the session cache
+  (:data:`camplace_addon.compute.CACHE`), so a re-plan after changing only the search settings
+  (``max_sensors``, ``w_fa``, ...) in the cell file skips it. The links sensors may be mounted on
+  are the cell's ``[sensors].links`` unless the operator's *Mount links* names others. Writes
+  ``plan.json`` to the output folder (atomically, as the command line) and then loads it.
 - **Load** (``camplace.mobile_load``): builds the scene from a mobile ``plan.json`` and its cell.
 
 The scene lives in the collection "CamPlace Mobile" (replaced on every load; nothing else is
@@ -19,6 +23,7 @@ was not skipped), and ``camplace_cost`` of the robot state (eq. 20 over its conf
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import replace
@@ -32,7 +37,9 @@ from mathutils import Matrix, Quaternion
 from ...core.mobile import human as core_human
 from ...core.mobile import robot as core_mobile
 from ...core.errors import CellError
-from .panels import _Panel
+from .. import compute
+from ..jobs import JobOperator
+from .base import _Panel
 
 COLLECTION = "CamPlace Mobile"
 TAG = "camplace_mobile"
@@ -183,21 +190,36 @@ def load_plan(scene, plan_path) -> dict:
     return build(scene, doc, _spec(doc["cell"]["source"]))
 
 
-def plan_and_load(scene, cell_path, out_dir, links: str = "") -> dict:
-    """Plan a mobile cell (as ``camplace plan``), write plan.json into ``out_dir``, load it."""
-    from ...core.io.export import write_outputs
+def plan_document_of(spec, progress=None) -> dict:
+    """The plan.json document of a parsed mobile cell, planned through the session cache (no
+    ``bpy``: it runs in the operator's worker thread)."""
     from ...core.mobile.pipeline import plan_document, plan_mobile
 
-    spec = _spec(cell_path, links)
-    run = plan_mobile(spec)
-    doc = plan_document(run)
-    out = Path(bpy.path.abspath(str(out_dir)))
+    return plan_document(plan_mobile(spec, progress=progress, cache=compute.CACHE))
+
+
+def plan_job(spec, out: Path, progress=None) -> tuple:
+    """The operator's worker: (plan.json document, ``spec``, ``out``) for its write step."""
+    return plan_document_of(spec, progress), spec, out
+
+
+def write_and_load(scene, doc: dict, spec, out: Path) -> dict:
+    """Write plan.json into ``out`` (atomically, as ``camplace plan``), then :func:`build` it."""
+    from ...core.io.export import write_outputs
+
     write_outputs(out, {"plan.json": doc})
     return build(scene, doc, spec)
 
 
-class CAMPLACE_OT_mobile_plan(bpy.types.Operator):
-    """Plan depth sensors on a mobile manipulator (a cell file with [mobile]) and show the result"""
+def plan_and_load(scene, cell_path, out_dir, links: str = "") -> dict:
+    """Plan a mobile cell (as ``camplace plan``), write plan.json into ``out_dir``, load it (on
+    the calling thread; the operator runs the plan in a worker thread instead)."""
+    spec = _spec(cell_path, links)
+    return write_and_load(scene, plan_document_of(spec), spec, Path(bpy.path.abspath(str(out_dir))))
+
+
+class CAMPLACE_OT_mobile_plan(JobOperator, bpy.types.Operator):
+    """Plan depth sensors on a mobile manipulator (a cell file with [mobile]) and show the result (Esc cancels)"""
 
     bl_idname = "camplace.mobile_plan"
     bl_label = "Plan Mobile Sensors"
@@ -208,14 +230,14 @@ class CAMPLACE_OT_mobile_plan(bpy.types.Operator):
     links: StringProperty(name="Mount links", default="",
                           description="links sensors may be mounted on, comma-separated (empty: the cell's)")
 
-    def execute(self, context):
-        try:
-            made = plan_and_load(context.scene, self.filepath, self.out_dir, self.links)
-        except CellError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+    def bind(self, context):
+        # Main thread: the cell is parsed (a bad one is refused here) and the folder resolved.
+        return functools.partial(plan_job, _spec(self.filepath, self.links), Path(bpy.path.abspath(str(self.out_dir))))
+
+    def write(self, context, result):
+        doc, spec, out = result
+        made = write_and_load(context.scene, doc, spec, out)
         self.report({"INFO"}, f"{len(made['sensors'])} sensors: {made['result']['camplace_stop_reason']}")
-        return {"FINISHED"}
 
 
 class CAMPLACE_OT_mobile_load(bpy.types.Operator):

@@ -1,8 +1,11 @@
 """The mobile-manipulator part of the add-on (bpy module): plan a tiny mobile cell from Blender,
-sensors parented to their links ride along, the human moves on the timeline, HV/HS per frame."""
+sensors parented to their links ride along, the human moves on the timeline, HV/HS per frame;
+the plan runs as a job (bound on the main thread, cancelled by Esc with the scene and the output
+folder unchanged, one undo step) and a re-plan after a search-setting change skips the scan."""
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -93,3 +96,65 @@ def test_bad_mobile_cell_is_reported_and_nothing_is_built(tmp_path):
         bpy.ops.camplace.mobile_plan(filepath=str(bad), out_dir=str(tmp_path / "out"))
     assert not [o for o in bpy.data.objects if o.get("camplace_mobile")]
     assert not (tmp_path / "out").exists()
+
+
+def _objects():
+    return sorted(o.name for o in bpy.data.objects)
+
+
+def _stages(monkeypatch, cancel_at=None):
+    """Record the plan's progress stages; with ``cancel_at``, press Esc once that stage reports."""
+    stages = []
+    original = A.compute.Job.progress
+
+    def progress(job, stage, done, total):
+        stages.append(stage)
+        if stage == cancel_at and done >= 1:
+            job.cancel()
+        return original(job, stage, done, total)
+
+    monkeypatch.setattr(A.compute.Job, "progress", progress)
+    return stages
+
+
+def test_the_plan_is_bound_on_the_main_thread_and_is_one_undo_step(tmp_path):
+    cls = bpy.types.CAMPLACE_OT_mobile_plan
+    assert {"REGISTER", "UNDO"} <= set(cls.bl_options)
+    assert issubclass(cls, A.jobs.JobOperator)
+    props = type("Props", (), {"filepath": str(CELL), "out_dir": str(tmp_path / "out"), "links": ""})()
+    fn = cls.bind(props, bpy.context)                     # nothing of the operator is needed
+    assert isinstance(fn, functools.partial) and fn.func.__module__ == A.ui.mobile.__name__
+    assert not any(isinstance(v, bpy.types.bpy_struct) for v in fn.args + tuple(fn.keywords.values()))
+    job = A.compute.Job(fn).start().join(300)
+    assert job.error is None, job.error
+    doc, spec, out = job.result
+    assert doc["format"] == "camplace.mobile-plan/1" and spec.name == "mobile_tiny" and out == tmp_path / "out"
+    assert not out.exists()                               # the worker writes nothing; write() does
+
+
+def test_a_cancelled_plan_leaves_the_scene_and_the_folder_unchanged(tmp_path, monkeypatch, capfd):
+    cell = _moving_cell(tmp_path)
+    A.compute.clear_cache()                               # so the run scans
+    before = _objects()
+    stages = _stages(monkeypatch, cancel_at="human visibility")
+    capfd.readouterr()
+    out = tmp_path / "out"
+    assert bpy.ops.camplace.mobile_plan(filepath=str(cell), out_dir=str(out)) == {"CANCELLED"}
+    assert "cancelled; the scene is unchanged" in capfd.readouterr().out
+    assert stages[0] == "robot states" and stages[-1] == "human visibility"     # stopped mid-scan
+    assert _objects() == before and not out.exists()
+
+
+def test_a_replan_after_changing_max_sensors_skips_the_scan(tmp_path, monkeypatch):
+    cell = _moving_cell(tmp_path)
+    A.compute.clear_cache()
+    stages = _stages(monkeypatch)
+    assert bpy.ops.camplace.mobile_plan(filepath=str(cell), out_dir=str(tmp_path / "a")) == {"FINISHED"}
+    first = json.loads((tmp_path / "a" / "plan.json").read_text())
+    assert "human visibility" in stages and not first["scan_from_cache"]
+    cell.write_text(cell.read_text().replace("max_sensors = 3", "max_sensors = 2"))
+    stages.clear()
+    assert bpy.ops.camplace.mobile_plan(filepath=str(cell), out_dir=str(tmp_path / "b")) == {"FINISHED"}
+    second = json.loads((tmp_path / "b" / "plan.json").read_text())
+    assert second["scan_from_cache"] and "human visibility" not in stages and "robot states" in stages
+    assert second["settings"]["max_sensors"] == 2 and second["candidates"] == first["candidates"]
