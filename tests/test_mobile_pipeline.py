@@ -213,3 +213,41 @@ def test_plans_in_the_old_format_name_are_still_read_as_sensors(tmp_path):
     other.write_text(json.dumps(dict(doc, format="camplace.plan/1")))
     with pytest.raises(CellError, match="not a mobile plan"):
         read_sensors(other)
+
+
+# ----------------------------------------------------------------------------- cancelling the search
+def test_the_sensor_search_reports_progress_from_inside_and_can_be_cancelled():
+    from camplace.errors import Cancelled
+    from camplace.mobile.search import plan_sensors
+
+    # 40 poses, each seeing 3 of 60 human cells at random: C(40, 3) = 9880 triples, enumerated.
+    rng = np.random.default_rng(7)
+    hv = np.zeros((40, 60), bool)
+    for r in range(40):
+        hv[r, rng.choice(60, 3, replace=False)] = True
+    fa = rng.random(40)
+    from camplace.mobile.search import SearchInput
+
+    inp = SearchInput(hv, np.ones(60), fa, lambda rows: float(fa[list(rows)].sum()), 1000.0, 1.0, 100.0)
+    calls = []
+    plain = plan_sensors(inp, 3)
+    reported = plan_sensors(inp, 3, progress=lambda s, d, t: calls.append((s, d, t)))
+    assert [(x.rows, x.cost) for x in reported.per_count] == [(x.rows, x.cost) for x in plain.per_count]
+    assert calls[0] == ("sensor search", 0, 3) and calls[-1] == ("sensor search", 3, 3)
+
+    # Esc while the count-3 enumeration runs: the second report of count 3 comes from inside it
+    # (the first is the count's start), and raising there stops the search.
+    import time
+
+    seen = []
+
+    def cancel_inside(stage, done, total):
+        seen.append(done)
+        if done == 2:
+            time.sleep(0.11)                       # so the search's next tick reports
+            if seen.count(2) == 2:
+                raise Cancelled("test")
+
+    with pytest.raises(Cancelled):
+        plan_sensors(inp, 3, progress=cancel_inside)
+    assert seen.count(2) == 2 and 3 not in seen

@@ -101,6 +101,27 @@ def default_w_hs(w_fa: float, min_human_ksdf: float, max_total_ksdf: float) -> f
     return 10.0 * w_fa * max_total_ksdf / max(min_human_ksdf, 1e-300)
 
 
+def _no_tick() -> None:
+    pass
+
+
+class _Ticker:
+    """``progress(stage, done, total)`` at most every 0.1 s, called from inside a search's loops
+    so a front end can cancel a search that runs for its whole time limit (the callback raises
+    :class:`camplace.errors.Cancelled`)."""
+
+    def __init__(self, progress, stage: str, total: int):
+        self.progress, self.stage, self.total = progress, stage, total
+        self.done = 0
+        self._last = time.perf_counter()
+
+    def __call__(self) -> None:
+        now = time.perf_counter()
+        if now - self._last >= 0.1:
+            self._last = now
+            self.progress(self.stage, self.done, self.total)
+
+
 def _gains(inp: SearchInput, covered: np.ndarray, rows=None) -> np.ndarray:
     unc = ~covered
     hv = inp.hv if rows is None else inp.hv[rows]
@@ -119,9 +140,10 @@ def _result(inp: SearchInput, rows, proven: bool, method: str, note: str = "") -
     return SensorSet(rows, inp.cost(hs_w, fa_w), hs_w, fa_w, int((~covered).sum()), proven, method, note)
 
 
-def exhaustive(inp: SearchInput, n: int, limit: int = 200_000) -> SensorSet:
+def exhaustive(inp: SearchInput, n: int, limit: int = 200_000, tick=_no_tick) -> SensorSet:
     """The minimum-J n-subset by enumerating every one (eq. 22's |S| sets); CellError when
-    there are more than ``limit``."""
+    there are more than ``limit``. ``tick()`` is called as the enumeration goes (it may raise
+    :class:`camplace.errors.Cancelled`)."""
     v = len(inp.hv)
     count = math.comb(v, n)
     if count > limit:
@@ -131,7 +153,9 @@ def exhaustive(inp: SearchInput, n: int, limit: int = 200_000) -> SensorSet:
         raise CellError(f"exhaustive search: {n} sensors but only {v} valid poses")
     best, best_key = None, None
     weights = inp.bit_weight
-    for combo in itertools.combinations(range(v), n):
+    for i, combo in enumerate(itertools.combinations(range(v), n)):
+        if i % 256 == 0:
+            tick()
         covered = np.any(inp.hv[list(combo)], axis=0)
         hs_w = float(weights[~covered].sum())
         cost = inp.cost(hs_w, float(inp.fa_union(list(combo))))
@@ -140,8 +164,9 @@ def exhaustive(inp: SearchInput, n: int, limit: int = 200_000) -> SensorSet:
     return _result(inp, best, True, "exhaustive")
 
 
-def greedy(inp: SearchInput, n_max: int, eval_limit: int = 2_000) -> list:
-    """Greedy prefixes (list of :class:`SensorSet`, one per count 1..n_max) with exact re-scoring."""
+def greedy(inp: SearchInput, n_max: int, eval_limit: int = 2_000, tick=_no_tick) -> list:
+    """Greedy prefixes (list of :class:`SensorSet`, one per count 1..n_max) with exact re-scoring
+    (``tick()`` between re-scorings)."""
     v, h = inp.hv.shape
     chosen, covered = [], np.zeros(h, bool)
     fa_now = 0.0
@@ -156,6 +181,7 @@ def greedy(inp: SearchInput, n_max: int, eval_limit: int = 2_000) -> list:
         for q in order:
             if bound[q] == -np.inf or (best is not None and bound[q] <= best_dec):
                 break
+            tick()
             fa_new = float(inp.fa_union(chosen + [int(q)]))
             dec = inp.w_hs * gain[q] + inp.w_fa * (fa_new - fa_now)
             if dec > best_dec:
@@ -181,8 +207,10 @@ class _Limits:
     start: float = field(default_factory=time.perf_counter)
     used: int = 0
     hit: str = ""
+    progress: object = _no_tick
 
     def tick(self) -> bool:
+        self.progress()
         self.used += 1
         if self.used > self.nodes:
             self.hit = f"node limit {self.nodes}"
@@ -197,7 +225,7 @@ def uncoverable_bits(inp: SearchInput) -> np.ndarray:
 
 
 def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: int = 5_000,
-               seconds: float = 60.0, max_covers: int = 20_000_000):
+               seconds: float = 60.0, max_covers: int = 20_000_000, tick=_no_tick):
     """The n-set with |HS_s| = 0 everywhere and the largest free area.
 
     Returns (SensorSet or None, complete: bool): None with complete=True proves no n-set sees
@@ -206,7 +234,7 @@ def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: 
     h = inp.hv.shape[1]
     if h == 0 or uncoverable_bits(inp).any():
         return None, True
-    limits = _Limits(node_limit, seconds)
+    limits = _Limits(node_limit, seconds, progress=tick)
     covers = []            # arrays (m, n) of rows
     count = [0]
 
@@ -252,6 +280,7 @@ def full_cover(inp: SearchInput, n: int, node_limit: int = 200_000, eval_limit: 
     for i in order:
         if bound[i] <= best_fa:
             break
+        tick()
         fa_w = float(inp.fa_union(list(allc[i])))
         if fa_w > best_fa:
             best, best_fa = allc[i], fa_w
@@ -276,7 +305,7 @@ def _packed(hv: np.ndarray) -> np.ndarray:
     return np.packbits(pad, axis=1, bitorder="little").view(np.uint64).reshape(v, words)
 
 
-def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0):
+def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0, tick=_no_tick):
     """The pair with |HS_s| = 0 everywhere and the largest free area, by a threshold search:
     first sensors a in decreasing FA, partners b that see every cell a misses, in decreasing FA,
     stopping as soon as FA(a) + FA(b) — an upper bound on their union — cannot beat the best
@@ -292,6 +321,7 @@ def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0)
     fa_max = float(fa[order[0]])
     best, best_fa, evals, stopped, bound_left = None, -np.inf, 0, "", 0.0
     for a in order:
+        tick()
         bound_left = float(fa[a] + fa_max)
         if fa[a] + fa_max <= best_fa:
             break
@@ -308,6 +338,7 @@ def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0)
         for b in partners[np.lexsort((partners, -fa[partners]))]:
             if fa[a] + fa[b] <= best_fa:
                 break
+            tick()
             if mask_a is not None:
                 ids_b, w_b = inp.fa_set(int(b))
                 union = exact_a + float(w_b.sum()) - float(w_b[mask_a[ids_b]].sum())
@@ -330,8 +361,9 @@ def pair_cover(inp: SearchInput, eval_limit: int = 5_000, seconds: float = 60.0)
 
 
 def best_partial(inp: SearchInput, n: int, incumbent: SensorSet | None = None, node_limit: int = 100_000,
-                 seconds: float = 60.0) -> SensorSet:
-    """Branch and bound on J over n-sets (for when no n-set sees every human cell)."""
+                 seconds: float = 60.0, tick=_no_tick) -> SensorSet:
+    """Branch and bound on J over n-sets (for when no n-set sees every human cell); ``tick()``
+    at every node."""
     v, h = inp.hv.shape
     n = min(n, v)
     g0 = _gains(inp, np.zeros(h, bool))
@@ -340,7 +372,7 @@ def best_partial(inp: SearchInput, n: int, incumbent: SensorSet | None = None, n
     fa_sorted = np.sort(fa)[::-1]
     best_rows = list(incumbent.rows) if incumbent else None
     best_cost = incumbent.cost if incumbent else np.inf
-    limits = _Limits(node_limit, seconds)
+    limits = _Limits(node_limit, seconds, progress=tick)
     total = inp.total
 
     def dfs(prefix, covered, fa_sum, last):
@@ -405,26 +437,29 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
     from ..progress import report
 
     report(progress, "sensor search", 0, max_sensors)
-    greedy_sets = greedy(inp, max_sensors, min(eval_limit, 2_000))
+    tick = _Ticker(progress, "sensor search", max_sensors) if progress is not None else _no_tick
+    greedy_sets = greedy(inp, max_sensors, min(eval_limit, 2_000), tick)
     hidden = uncoverable_bits(inp)
     per_count = []
     stop = ""
     for n in range(1, min(max_sensors, v) + 1):
         report(progress, "sensor search", n - 1, max_sensors)
+        if progress is not None:
+            tick.done = n - 1
         inc = greedy_sets[n - 1] if n - 1 < len(greedy_sets) else None
         if math.comb(v, n) <= exhaustive_limit:
-            best = exhaustive(inp, n, exhaustive_limit)
+            best = exhaustive(inp, n, exhaustive_limit, tick)
         else:
             if hidden.any():
                 found, complete = None, True
             elif n == 2:
-                found, complete = pair_cover(inp, eval_limit, seconds)
+                found, complete = pair_cover(inp, eval_limit, seconds, tick)
             else:
-                found, complete = full_cover(inp, n, node_limit, eval_limit, seconds)
+                found, complete = full_cover(inp, n, node_limit, eval_limit, seconds, tick=tick)
             if found is not None:
                 best = found
             else:
-                best = best_partial(inp, n, inc, node_limit, seconds)
+                best = best_partial(inp, n, inc, node_limit, seconds, tick)
                 if not complete:
                     best = SensorSet(best.rows, best.cost, best.hs_weight, best.fa_weight, best.hs_cells, False,
                                      best.method, (best.note + "; " if best.note else "") +
