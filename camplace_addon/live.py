@@ -10,11 +10,11 @@ How it stays cheap enough to run while a camera is dragged (G / R in the viewpor
 - A ``depsgraph_update_post`` handler only notes *that* a result camera (or an object of the cell,
   or the scene's settings) changed and when: no computation happens inside it.
 - A timer (every :data:`INTERVAL` s) recomputes when something is pending: the result cameras'
-  poses from their world matrices, then what :func:`core.stages.evaluate` (``camplace
-  evaluate``) computes for those poses, through :meth:`core.stages.Prepared.seen` — the same
-  numbers (the tests compare them to 1e-9).  Sight lines depend on a camera's position only: each
-  position's table is traced once and kept (:meth:`LiveBase.seen_of`), so turning a camera costs
-  a frustum test and moving it one position's sight lines.
+  poses from their world matrices, then the core's
+  :meth:`core.selection.evaluation.LiveCoverage.evaluate` — the marginal-gain loop ``camplace
+  evaluate`` runs, so the same numbers.  Sight lines depend on a camera's position only: each
+  position's table is traced once and kept there, so turning a camera costs a frustum test and
+  moving it one position's sight lines.
 - The numbers (whole set, and each camera's gain → cumulative coverage) and the seen/unseen
   voxels live here, in Python memory, never in the scene: live coverage writes nothing into the
   .blend, creates no undo step and never touches the user's objects.  The sidebar (Plan ▸ Live
@@ -33,10 +33,8 @@ the console (at most twice a second while dragging).
 
 from __future__ import annotations
 
-import dataclasses
 import time
 import traceback
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,8 +42,8 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
+from ..core import pipeline
 from ..core.cell.camera import pose_from_quaternion
-from ..core.selection.coverage import relative_coverage
 from . import compute
 from .scene import results
 from .scene.colours import COVERED, UNCOVERED
@@ -69,87 +67,26 @@ _WATCHED = set(results.CELL_ROLES) | {results.RESULT_ROLE}
 class LiveBase:
     """What a plan or evaluation left for live updates (no bpy data: names and arrays only).
 
-    ``prepared`` (:class:`core.stages.Prepared`) and ``importance``
-    (:class:`core.importance.ImportanceMap`) are the run's; ``signature`` the cell's signature
-    (:func:`results.cell_signature`) when the run's result was written; ``source`` says which run.
+    ``coverage`` is the core's :class:`core.selection.evaluation.LiveCoverage` of the run
+    (:func:`core.pipeline.live_coverage`): the run's prepared state and importance map, and the
+    evaluation of moved cameras with their kept sight lines.  ``signature`` is the cell's
+    signature (:func:`results.cell_signature`) when the run's result was written; ``source``
+    says which run.
     """
 
-    prepared: object
-    importance: object
+    coverage: object
     signature: str
     source: str
-    weights: np.ndarray = field(init=False)
-    #: {camera position bytes: Prepared whose table is that one position's sight lines}
-    tables: OrderedDict = field(default_factory=OrderedDict)
-    #: {pose bytes (position, forward, up): (S,) bool seen by that pose}
-    rows: OrderedDict = field(default_factory=OrderedDict)
 
-    def __post_init__(self):
-        # importance of every support pair, as core.stages.evaluate gathers it (float64)
-        self.weights = self.prepared.support.gather(self.importance.importance).astype(np.float64)
-        self.total = float(self.weights.sum())
-
-    def seen_of(self, pose) -> np.ndarray:
-        """(S,) bool: the support pairs ``pose`` sees — :meth:`core.stages.Prepared.seen`.
-
-        Sight lines depend on the camera's position only, its orientation only picks the pairs
-        inside the frustum; so each position's occlusion table is traced once (the visibility
-        method's own ``trace``, as ``seen(poses)`` without rows does) and kept: turning a camera
-        (R) costs a frustum test, moving it (G) one position's sight lines.  ``paper`` has no
-        table and traces every pose.
-        """
-        key = np.asarray(pose.position + pose.forward + pose.up, float).tobytes()
-        row = _lru_get(self.rows, key)
-        if row is not None:
-            return row
-        prepared = self.prepared
-        if not prepared.method.traces_candidates:
-            row = prepared.seen([pose])[0]
-        else:
-            where = np.asarray(pose.position, float).tobytes()
-            one = _lru_get(self.tables, where)
-            if one is None:
-                cell = prepared.cell
-                table = prepared.method.trace(cell, prepared.support, np.asarray(pose.position, float).reshape(1, 3),
-                                              prepared.state, cell.planner.threads)
-                # its own memo: optimizers key derived data on the table, which differs here
-                one = dataclasses.replace(prepared, table=table, memo={})
-                _lru_put(self.tables, where, one, KEEP_POSITIONS)
-            row = one.seen([pose], rows=[0])[0]
-        _lru_put(self.rows, key, row, KEEP_POSES)
-        return row
+    @property
+    def prepared(self):
+        """The run's :class:`core.stages.Prepared` (occupancy, support, kept scenes)."""
+        return self.coverage.prepared
 
     def evaluate(self, poses, names):
         """(coverage, [(name, gain, cumulative coverage)], seen (S,) bool) of the camera set, as
-        :func:`core.stages.evaluate` computes them (each camera's marginal gain in list order)."""
-        seen_all = np.zeros(self.prepared.support.pairs, bool)
-        cameras = []
-        for name, pose in zip(names, poses):
-            seen = self.seen_of(pose)
-            new = seen & ~seen_all
-            seen_all |= seen
-            cameras.append((name, float(self.weights[new].sum()) / self.total,
-                            float(self.weights[seen_all].sum()) / self.total))
-        return relative_coverage(self.weights, seen_all), cameras, seen_all
-
-
-#: Kept sight-line tables (one per camera position, S / 8 bytes each: 47 kB for the UR3 cell)
-#: and seen rows (S bytes each) — enough for a few cameras moved back and forth.
-KEEP_POSITIONS = 32
-KEEP_POSES = 64
-
-
-def _lru_get(cache: OrderedDict, key):
-    value = cache.get(key)
-    if value is not None:
-        cache.move_to_end(key)
-    return value
-
-
-def _lru_put(cache: OrderedDict, key, value, size: int) -> None:
-    cache[key] = value
-    while len(cache) > size:
-        cache.popitem(last=False)
+        ``camplace evaluate`` computes them (each camera's marginal gain in list order)."""
+        return self.coverage.evaluate(poses, names)
 
 
 @dataclass(eq=False)
@@ -194,7 +131,7 @@ STATE = LiveState()
 def remember(scene, run, source: str) -> None:
     """Keep ``run``'s prepared state (a :class:`core.pipeline.PlanRun` just written to ``scene``)
     for live updates; main thread, after the result was recorded."""
-    STATE.base = LiveBase(run.prepared, run.importance, results.cell_signature(scene), source)
+    STATE.base = LiveBase(pipeline.live_coverage(run), results.cell_signature(scene), source)
     mark_pending()
 
 
@@ -364,13 +301,8 @@ def display_voxels(scene, step=None):
     base = STATE.base
     if base is None or STATE.seen is None:
         return None
-    support = base.prepared.support
     step = step_of_frame(scene) if step is None else step
-    sl = support.step_slice(step)
-    keep = base.weights[sl] > 0
-    flat, seen = support.voxels[sl][keep], STATE.seen[sl][keep]
-    centres = base.prepared.cell.grid.centers_of(flat)
-    return centres[seen], centres[~seen]
+    return base.coverage.voxel_centres(STATE.seen, step)
 
 
 # Unit cube as 12 triangles (36 corners of ±0.5).

@@ -275,14 +275,6 @@ def _frustum_object(cam, i, model, lo, hi, coll):
     return obj
 
 
-def no_camera_reason(plan) -> str:
-    """Why a plan holds no camera, in words (its stop reason)."""
-    if plan.stop_reason == "no_gain":
-        return ("no candidate camera position sees any voxel of importance > 0 — is a mount volume inside an obstacle "
-                "(e.g. the table), or out of sight of the robot? Move the mount volumes")
-    return f"the planner chose no camera (stop: {plan.stop_reason})"
-
-
 def write_plan(scene, cell, plan):
     """Cameras of a plan into "CamPlace Results" (replacing CamPlace's earlier ones) and the results list.
 
@@ -292,10 +284,11 @@ def write_plan(scene, cell, plan):
     The scene's render settings stay the user's: Blender derives a camera's vertical FOV from the
     render aspect, so it is the model's in an image of aspect tan(h/2) : tan(v/2) (1.71 : 1 for the
     D435 depth stream, whose 640 × 480 pixels are not square). A plan without cameras is a
-    CellError saying why, and the earlier result is kept.
+    CellError and the earlier result is kept (callers say why first, with
+    ``core.pipeline.no_camera_reasons``).
     """
     if not plan.cameras:
-        raise CellError(f"{no_camera_reason(plan)}; the earlier result is kept")
+        raise CellError("the plan holds no camera; the earlier result is kept")
     clear_results(scene)
     coll = _collection(scene, RESULTS)
     model = cell.camera

@@ -401,7 +401,9 @@ def test_cli_plan_without_camera_keeps_the_earlier_result(planned, tmp_path, cap
     saved = tmp_path / "saved.blend"
     assert A.cli.main(["plan", "--out", str(tmp_path / "out"), "--save", str(saved)]) == 0
     assert json.loads((tmp_path / "out" / "plan.json").read_text())["cameras"] == []   # as `camplace plan` writes it
-    assert "no candidate camera position sees any voxel" in capsys.readouterr().err
+    # the reasons camplace.pipeline.no_camera_reasons gives, with the scene's object names
+    assert ("no camera found: none of the 25 candidates of 'CamPlace Mount front' sees any importance: they lie "
+            "inside 'CamPlace table'") in capsys.readouterr().err
     assert bpy.ops.wm.open_mainfile(filepath=str(saved)) == {"FINISHED"}
     assert len(_results()) == 3
 

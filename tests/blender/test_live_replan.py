@@ -18,6 +18,7 @@ from .helpers import Installed
 REPO = Path(__file__).resolve().parents[2]
 CELL = REPO / "tests" / "data" / "arm2_cell.toml"
 A = Installed("camplace_addon")
+C = Installed("core")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -93,12 +94,12 @@ def _plan_of(scene):
 def test_a_re_plan_reuses_the_state_and_gives_a_fresh_runs_plan(arm2, change, monkeypatch):
     s = arm2.camplace
     assert bpy.ops.camplace.plan() == {"FINISHED"}
-    first = A.compute.CACHE.get(A.compute._LAST["key"])
-    imp_first = A.compute._IMPORTANCE["map"]
-    hits = A.compute.CACHE.hits
+    first = A.live.STATE.base.prepared   # the plan's prepared state, kept for live coverage
+    imp_first = A.live.STATE.base.coverage.importance
+    hits, imp_hits = A.compute.CACHE.hits, A.compute.CACHE.importance_hits
     hashed = []
-    real_key = A.compute.pipeline.geometry_key
-    for module in (A.compute.pipeline, A.compute):
+    real_key = C.io.cache.geometry_key
+    for module in (C.pipeline, C.io.cache):
         monkeypatch.setattr(module, "geometry_key", lambda *a: hashed.append(1) or real_key(*a))
     if change == "max_cameras":
         s.max_cameras = 2
@@ -110,7 +111,8 @@ def test_a_re_plan_reuses_the_state_and_gives_a_fresh_runs_plan(arm2, change, mo
     assert A.compute.CACHE.hits == hits + 1
     assert not hashed, "the geometry key was computed although the geometry is unchanged"
     # the importance map is kept for a count change and recomputed for an importance change
-    assert (A.compute._IMPORTANCE["map"] is imp_first) == (change == "max_cameras")
+    assert (A.live.STATE.base.coverage.importance is imp_first) == (change == "max_cameras")
+    assert A.compute.CACHE.importance_hits == imp_hits + (change == "max_cameras")
     reused = _plan_of(arm2)
     assert set(A.compute.LAST_TIMINGS) >= {"extract", "prepare", "importance", "selection", "write"}
     A.compute.clear_cache()
