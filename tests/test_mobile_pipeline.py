@@ -251,3 +251,17 @@ def test_the_sensor_search_reports_progress_from_inside_and_can_be_cancelled():
     with pytest.raises(Cancelled):
         plan_sensors(inp, 3, progress=cancel_inside)
     assert seen.count(2) == 2 and 3 not in seen
+
+
+def test_a_long_scan_is_announced_before_it_starts_and_a_cached_one_is_not(tmp_path, monkeypatch):
+    import camplace.mobile.pipeline as mp
+
+    lines = []
+    cache = MemoryCache()
+    plan_mobile(_tiny(), cache=cache, notice=lines.append)
+    assert lines == []                                   # the tiny scan is estimated far below the threshold
+    monkeypatch.setattr(mp, "NOTICE_SECONDS", 0.0)
+    plan_mobile(_tiny(), cache=cache, notice=lines.append)
+    assert lines == []                                   # served by the cache: nothing scans
+    plan_mobile(_tiny(d_max=5.0), cache=cache, notice=lines.append)
+    assert len(lines) == 1 and "is estimated at" in lines[0] and "configurations" in lines[0]

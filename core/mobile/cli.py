@@ -48,7 +48,9 @@ def plan(args, bar, write, cache=None) -> int:
     _refuse(args, [("--visibility", "visibility", None), ("--optimizer", "optimizer", None),
                    ("--min-cameras", "min_cameras", False), ("--redundancy", "redundancy", 1),
                    ("--target-coverage", "target_coverage", None)])
-    run = plan_mobile(_spec(args), progress=bar, cache=cache)
+    run = plan_mobile(_spec(args), progress=bar, cache=cache,
+                      notice=None if args.quiet else lambda line: print(f"{chr(10) if bar else ''}note: {line}",
+                                                                        file=sys.stderr))
     doc = plan_document(run)
     write(args.out, {"plan.json": doc})
     if bar:

@@ -29,6 +29,10 @@ EVALUATION_FORMAT = "camplace.mobile-evaluation/1"
 OLD_FORMATS = ("camplace-mobile-plan/1", "camplace-mobile-evaluation/1")
 
 
+#: A scan estimated at this many seconds or more is announced through ``plan_mobile``'s ``notice``.
+NOTICE_SECONDS = 300.0
+
+
 @dataclass(frozen=True, eq=False)
 class World:
     """The loaded cell: robot model, states, human states and the prepared scenes (without
@@ -263,7 +267,7 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def plan_mobile(spec, progress=None, engine=None, cache=None) -> MobileRun:
+def plan_mobile(spec, progress=None, engine=None, cache=None, notice=None) -> MobileRun:
     """Algorithm 1 (every candidate pose, P_valid) and algorithm 2 (the sensor count raised
     until the human is fully visible) for a parsed mobile cell.
 
@@ -271,7 +275,8 @@ def plan_mobile(spec, progress=None, engine=None, cache=None) -> MobileRun:
     ``planner.memory_limit_gb``. ``cache`` (a :class:`~camplace.io.cache.DiskCache`,
     :class:`~camplace.io.cache.MemoryCache` or None) keeps the candidate scan
     (:mod:`camplace.mobile.store`); ``progress(stage, done, total)`` may raise
-    :class:`~camplace.errors.Cancelled`."""
+    :class:`~camplace.errors.Cancelled`. ``notice(line)`` gets the scan's time estimate before a
+    scan estimated at :data:`NOTICE_SECONDS` or more starts (not when the cache serves it)."""
     from .. import budget
     from .human_visibility import pose_sets, set_summary
     from .mounts import candidates as make_candidates
@@ -293,8 +298,16 @@ def plan_mobile(spec, progress=None, engine=None, cache=None) -> MobileRun:
     timings["frustum_index"] = time.perf_counter() - t1
     w_hs, w_fa = _weights(spec, scenes)
     multi = spec.sensors.max_sensors > 1
+    scan_s = budget.mobile_scan_seconds(counts)
+
+    def before_scan():
+        if notice is not None and scan_s >= NOTICE_SECONDS:
+            notice(f"the candidate scan of {cand.positions} positions x {cand.orientations} orientations over "
+                   f"{counts.configurations} configurations is estimated at {scan_s / 60:.0f} min with "
+                   f"{counts.threads} threads (camplace info shows the estimate)")
+
     t2 = time.perf_counter()
-    table, scan_cached = cached_scan(spec, world, scenes, multi, cache, progress)
+    table, scan_cached = cached_scan(spec, world, scenes, multi, cache, progress, before_scan)
     timings["scan"] = time.perf_counter() - t2
     norm = len(scenes.configs) * scenes.cells
     valid = table.valid_index

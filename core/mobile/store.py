@@ -115,13 +115,15 @@ def table_from_arrays(z: dict, positions: int):
                           position_bits, fa_packed)
 
 
-def cached_scan(spec, world, scenes, keep_bits: bool, cache=None, progress=None):
+def cached_scan(spec, world, scenes, keep_bits: bool, cache=None, progress=None, before_scan=None):
     """(table, hit): :func:`~camplace.mobile.human_visibility.scan` of ``scenes``, read from
     ``cache`` (a DiskCache, MemoryCache or None) when an entry for this geometry serves
-    ``keep_bits``, else scanned and stored there."""
+    ``keep_bits``, else scanned and stored there; ``before_scan()`` is called when it scans."""
     from .human_visibility import scan
 
     if cache is None:
+        if before_scan is not None:
+            before_scan()
         return scan(scenes, keep_bits=keep_bits, progress=progress), False
     key = scan_key(spec, world, scenes)
     positions = scenes.candidates.positions
@@ -133,6 +135,8 @@ def cached_scan(spec, world, scenes, keep_bits: bool, cache=None, progress=None)
         table = cache.get(MEMORY_PREFIX + key)
     if table is not None and (table.hv_bits is not None or not keep_bits):
         return table, True
+    if before_scan is not None:
+        before_scan()
     table = scan(scenes, keep_bits=keep_bits, progress=progress)
     if disk:
         cache.put_mobile_scan(key, table_arrays(table))
