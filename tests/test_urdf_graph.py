@@ -4,6 +4,8 @@ through :func:`camplace.load_cell` (CellError). Every URDF here is written by ha
 next to a copy of tests/data/arm2_cell.toml, whose waypoints drive the joints ``pan`` and ``lift``.
 """
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -119,3 +121,14 @@ def test_trees_in_any_element_order_load(tmp_path):
 
 def test_the_shipped_arm_is_a_tree():
     assert check_kinematic_tree(parse_urdf_xml(DATA / "arm2.urdf"), DATA / "arm2.urdf") == "base"
+
+
+def test_loop_through_the_camplace_process(tmp_path):
+    """The installed entry point, in its own process: exit status 2 and one line on stderr."""
+    cell = _cell(tmp_path, FAULTS["ring_without_root"][0])
+    proc = subprocess.run([sys.executable, "-m", "camplace", "plan", str(cell), "--out", str(tmp_path / "o"),
+                           "--no-cache", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "joints 'pan' → 'lift' → 'closer' close a kinematic loop" in lines[0], proc.stderr
+    assert proc.stdout == "" and not (tmp_path / "o").exists()
