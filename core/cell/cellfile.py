@@ -351,8 +351,8 @@ def build_workcell(spec: CellSpec, progress=None, cache=None) -> Workcell:
     sampled hazard before forward kinematics allocates it. With ``cache`` (a
     :class:`~camplace.io.cache.DiskCache`) the meshes and the robot's per-step transforms are
     kept there and reused while the cell's robot, static objects and every file they come
-    from stay the same: reading the UR3's URDF and meshes and its forward kinematics took
-    1.2 s of a 4 s re-plan.
+    from stay the same, so a re-plan skips reading the URDF and meshes and the forward
+    kinematics (docs/performance.md gives the share of a re-plan this saves).
     """
     budget.check_candidates(spec.mount_volumes, spec.planner.memory_limit_gb)
     times = cycle_times(spec.robot)

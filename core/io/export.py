@@ -71,8 +71,8 @@ def _camera_model(camera) -> dict:
 
 
 def _optimizer_fields(plan) -> dict:
-    """``upper_bound``, ``single_failure_coverage`` (null where the optimizer gave none, e.g. a
-    plain :class:`~camplace.stages.GreedyOptimizer` or an evaluation) and, where given,
+    """``upper_bound``, ``single_failure_coverage`` (null where the optimizer gave none, e.g.
+    ``PaperGreedy(bound=False)`` or an evaluation) and, where given,
     ``redundant_coverage``, ``min_cameras`` and ``optimizer_details`` (see docs/formats.md)."""
     details = dict(plan.details)
     bound = details.pop("upper_bound", None)
