@@ -50,8 +50,8 @@ from .scene.colours import COVERED, UNCOVERED
 from .scene.extract import cycle_frames, role
 from .ui.panels import _Panel
 
-#: Seconds between the timer's looks at the pending flag: with an evaluation of a few ms on the
-#: UR3 cell, a move is answered within INTERVAL + that, well inside the 0.2 s asked for.
+#: Seconds between the timer's looks at the pending flag: a move is answered within INTERVAL plus
+#: one evaluation (docs/blender_addon.md gives the measured latencies).
 INTERVAL = 0.05
 #: Shortest time (s) between two console lines while a camera is being dragged.
 LOG_EVERY = 0.5
@@ -115,7 +115,7 @@ class LiveState:
     #: runs the timer between redraws, so a slow viewport (software OpenGL) adds to the latency
     max_tick_gap: float = 0.0
     #: ``live_coverage`` as :func:`update` last saw it. The switch is watched there, not by a
-    #: property update callback: with one the bpy 4.2 module crashed (SIGSEGV) at interpreter exit.
+    #: property update callback: with one the bpy 4.2 module crashes (SIGSEGV) at interpreter exit.
     was_on: bool = False
 
     def clear_numbers(self, message: str) -> None:
@@ -197,8 +197,8 @@ def update(scene) -> bool:
                             "to update the live coverage")
         return False
     # the evaluated matrices: right after an undo or a file load the objects' own matrix_world can
-    # be a step behind until the depsgraph is evaluated (seen in Blender 4.3: every camera at the
-    # origin, 0 % for one update); evaluated_depsgraph_get evaluates what is tagged, nothing else
+    # be a step behind until the depsgraph is evaluated (Blender 4.3: every camera at the origin,
+    # 0 % for one update); evaluated_depsgraph_get evaluates what is tagged, nothing else
     poses, names, key = camera_poses(cams, bpy.context.evaluated_depsgraph_get())
     if key == STATE.poses_key and STATE.seen is not None and not STATE.message:
         return False   # e.g. a frame change or a cell object touched without a real change
