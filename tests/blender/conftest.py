@@ -23,7 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import ADDON_REPO, REPO, addon_module, ensure_built_zip, locked_wheels
+from .helpers import ADDON_REPO, REPO, Installed, addon_module, ensure_built_zip, locked_wheels
+
+ARM2_CELL = REPO / "tests" / "data" / "arm2_cell.toml"
 
 
 def _isolate_home() -> str:
@@ -119,6 +121,24 @@ else:
     def bundled_wheels() -> dict[str, str]:
         """{distribution: version} that the linux-x64 zip bundles for this Python."""
         return locked_wheels("linux-x64", "{}.{}".format(*sys.version_info[:2]))
+
+    @pytest.fixture(scope="module")
+    def addon(installed_extension: str) -> str:
+        """The installed and enabled extension's module name.  A test module whose every test needs
+        the add-on registered says so once: ``pytestmark = pytest.mark.usefixtures("addon")``."""
+        return installed_extension
+
+    @pytest.fixture
+    def arm2(addon):
+        """A fresh scene holding the imported arm2 cell (tests/data/arm2_cell.toml), with the add-on's
+        session caches empty, so nothing of an earlier test's geometry is reused.  Import Cell
+        removes Blender's untouched startup cube (it would hide the cell in renders)."""
+        A = Installed("camplace_addon")
+        A.compute.clear_cache()
+        A.scene.extract._RIGID.clear()
+        assert bpy.ops.camplace.import_cell(filepath=str(ARM2_CELL)) == {"FINISHED"}
+        assert "Cube" not in bpy.data.objects
+        return bpy.context.scene
 
     @pytest.fixture(autouse=True)
     def fresh_file():

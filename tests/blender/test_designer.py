@@ -25,16 +25,7 @@ A = Installed("camplace_addon")
 C = Installed("core")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
-
-
-@pytest.fixture
-def arm2():
-    A.compute.clear_cache()
-    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
-    return bpy.context.scene
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 def _cams(scene):

@@ -6,8 +6,6 @@ very plan a fresh run computes.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -15,23 +13,11 @@ import bpy
 
 from .helpers import Installed
 
-REPO = Path(__file__).resolve().parents[2]
-CELL = REPO / "tests" / "data" / "arm2_cell.toml"
 A = Installed("camplace_addon")
 C = Installed("core")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
-
-
-@pytest.fixture
-def arm2():
-    A.compute.clear_cache()
-    A.scene.extract._RIGID.clear()
-    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
-    return bpy.context.scene
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 def _extract():

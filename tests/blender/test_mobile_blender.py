@@ -21,9 +21,7 @@ A = Installed("camplace_addon")
 C = Installed("core")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 def _moving_cell(tmp_path: Path) -> Path:

@@ -23,9 +23,7 @@ C = Installed("core")
 OPTIMIZERS = ["paper-greedy", "orientation-greedy", "lazy-greedy", "local-search", "anneal", "exact"]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 def test_every_optimizer_is_offered_in_the_panel():
