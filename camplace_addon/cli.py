@@ -31,8 +31,7 @@ from ..core.selection.registry import builtin_optimizers
 from ..core.cell.workcell import VISIBILITY_METHODS, validate_workcell
 from . import compute
 from .scene import extract, results, build as scene_build
-from .render import operators as render
-from .ui.ops import _object_names
+from . import render
 
 _HANDLE = None
 
@@ -106,7 +105,7 @@ def cmd_plan(args, context):
             objs = scene_build.write_plan(context.scene, cell, run.plan)
             results.record_plan(context.scene, run.plan, [o.name for o in objs])   # as the Plan button: not stale
         else:
-            why = "; ".join(pipeline.no_camera_reasons(run, _object_names(context.scene)))
+            why = "; ".join(pipeline.no_camera_reasons(run, extract.object_labels(context.scene)))
             print(f"camplace: warning: no camera found: {why}; the scene's earlier result is kept", file=sys.stderr)
         bpy.ops.wm.save_as_mainfile(filepath=args.save, copy=True)
     return 0

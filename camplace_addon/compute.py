@@ -68,11 +68,16 @@ def importance(cell, progress=None):
     return pipeline.importance_cell(cell, CACHE, progress)[1]
 
 
-def importance_voxels(cell, step: int, progress=None):
-    """(flat voxel indices, √-scaled colour positions 0..1) with importance > 0 at ``step``."""
+def importance_voxels(cell, steps, progress=None) -> dict:
+    """{step: (flat voxel indices, √-scaled colour positions 0..1)} of the voxels with importance > 0
+    at each of ``steps``; the colour scale's top is the peak of the whole cycle."""
     k = importance(cell, progress).importance
-    flat = np.flatnonzero(k[step].reshape(-1) > 0)
-    return flat, importance_shade(k[step].reshape(-1)[flat], float(k.max()))
+    peak = float(k.max())
+    out = {}
+    for step in steps:
+        flat = np.flatnonzero(k[step].reshape(-1) > 0)
+        out[step] = (flat, importance_shade(k[step].reshape(-1)[flat], peak))
+    return out
 
 
 def coverage_voxels(cell, poses, names, step: int, progress=None):

@@ -47,8 +47,8 @@ from ..core.cell.camera import pose_from_quaternion
 from . import compute
 from .scene import results
 from .scene.colours import COVERED, UNCOVERED
-from .scene.extract import cycle_frames, role
-from .ui.panels import _Panel
+from .scene.extract import role, step_of_frame
+from .ui.base import _Panel
 
 #: Seconds between the timer's looks at the pending flag: a move is answered within INTERVAL plus
 #: one evaluation (docs/blender_addon.md gives the measured latencies).
@@ -285,14 +285,6 @@ def on_toggle() -> None:
 
 # ---------------------------------------------------------------------------------------------
 # the voxel overlay
-
-def step_of_frame(scene, frame=None) -> int:
-    """The cycle step a frame shows (as the importance display and the renders map frames)."""
-    frames = cycle_frames(scene)[0]
-    frame = scene.frame_current if frame is None else frame
-    per = float(frames[1] - frames[0]) if len(frames) > 1 else 1.0
-    return int(min(max(np.floor((frame - frames[0]) / per), 0), len(frames) - 1))
-
 
 def display_voxels(scene, step=None):
     """(covered centres (n, 3), uncovered centres (m, 3)) in m of the voxels with importance > 0 at

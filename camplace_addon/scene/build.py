@@ -343,7 +343,7 @@ def clear_importance():
     _clear_own(IMPORTANCE, IMPORTANCE_ROLE, bpy.data.meshes)
 
 
-def write_importance(scene, cell, imp, frames):
+def write_importance(scene, cell, imp, timeline):
     """The importance map as ONE object driven by the frame (:mod:`.voxels`), replacing CamPlace's
     earlier importance objects (also the one-object-per-step ones of older versions).
 
@@ -351,6 +351,6 @@ def write_importance(scene, cell, imp, frames):
     see-through by importance (yellow → crimson on the √(importance / peak) scale).
     """
     clear_importance()
-    obj = voxels.build(scene, _collection(scene, IMPORTANCE), cell, imp, frames)
+    obj = voxels.build(scene, _collection(scene, IMPORTANCE), cell, imp, timeline)
     scene.frame_set(scene.frame_current)
     return obj

@@ -45,6 +45,7 @@ from ...core.errors import CellError
 from ...core.geometry.grid import Grid
 from ...core.importance import builtin_registry
 from ..ui.props import LEGACY_ROLE, LEGACY_ROLES
+from .timeline import Timeline
 
 ROUND = 6   # decimals (m) for box bounds, plane points and normals
 
@@ -200,15 +201,15 @@ def _rigid_body(obj, depsgraph, matrices):
 
 
 def cycle_frames(scene):
-    """(frames (T,) as floats, times (T,) s, period s) of the scene's cycle."""
-    s = scene.camplace
-    first, last = scene.frame_start, scene.frame_end
-    n_frames = last - first + 1
-    fps = scene.render.fps / scene.render.fps_base
-    frames = first + np.arange(s.steps) * (n_frames / s.steps)
-    t0 = float(s.time_offset)
-    times = t0 + (frames - first) / fps
-    return frames, times, n_frames / fps
+    """(frames (T,) as floats, times (T,) s, period s) of the scene's cycle (:class:`.timeline.Timeline`)."""
+    line = Timeline.of_scene(scene)
+    return line.step_frames(), line.step_times(), line.period
+
+
+def step_of_frame(scene, frame=None) -> int:
+    """The cycle step ``frame`` (default: the current frame and subframe) shows: :meth:`.timeline.Timeline.step_of`."""
+    frame = scene.frame_current + scene.frame_subframe if frame is None else frame
+    return Timeline.of_scene(scene).step_of(frame)
 
 
 def _set_frame(scene, frame: float):
@@ -353,3 +354,37 @@ def extract_workcell(context, scene=None):
                        access_planes=tuple(planes), worker_zones=tuple(zones), camera=camera_model_from(s),
                        importance=importance_params_from(s), planner=planner_settings_from(s), source=source)
     return wc.validate_workcell(cell)
+
+
+def object_labels(scene) -> dict:
+    """{name in the cell: object name} of the mount volumes and static obstacles: what messages
+    about them (:func:`core.pipeline.no_camera_reasons`) call them in Blender."""
+    return {cell_name(o): o.name for o in scene.objects if role(o) in ("MOUNT_VOLUME", "STATIC")}
+
+
+def camera_poses(objs):
+    """(poses, names) of camera objects from their world location (m) and rotation (a unit quaternion)."""
+    poses, names = [], []
+    for obj in objs:
+        loc, rot, _ = obj.matrix_world.decompose()
+        poses.append(core_camera.pose_from_quaternion(tuple(loc), tuple(rot)))
+        names.append(obj.name)
+    return poses, names
+
+
+def untouched_factory_cube(scene):
+    """Blender's startup cube when nobody changed it (name, place, size, mesh, no role), else None."""
+    obj = scene.objects.get("Cube")
+    if obj is None or obj.type != "MESH" or obj.camplace.role != "NONE" or obj.animation_data is not None:
+        return None
+    # custom properties a user added (Blender < 4.4 also lists registered groups such as ours in keys())
+    custom = [k for k in obj.keys() if k not in obj.bl_rna.properties]
+    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or custom:
+        return None
+    if any(abs(a - b) > 1e-6 for row_a, row_b in zip(obj.matrix_world, ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0),
+                                                                          (0, 0, 0, 1))) for a, b in zip(row_a, row_b)):
+        return None
+    verts = obj.data.vertices
+    if len(verts) != 8 or len(obj.data.polygons) != 6 or any(abs(abs(c) - 1.0) > 1e-6 for v in verts for c in v.co):
+        return None
+    return obj

@@ -21,6 +21,8 @@ from __future__ import annotations
 import hashlib
 import json
 
+import bpy
+
 from .extract import role
 
 RESULT_ROLE = "RESULT_CAMERA"
@@ -206,3 +208,24 @@ def look_through(context, obj) -> None:
     for area in (a for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"):
         area.tag_redraw()
 
+
+def frame_objects(context, objs) -> None:
+    """Frame ``objs`` in every 3D view of the window (nothing without a window, e.g. batch mode)."""
+    if context.window is None or not objs:
+        return
+    layer = context.view_layer
+    for o in context.selected_objects:
+        o.select_set(False)
+    for o in objs:
+        if o.visible_get():
+            o.select_set(True)
+    workspace = next((o for o in objs if role(o) == "WORKSPACE"), objs[0])
+    layer.objects.active = workspace
+    for area in context.window.screen.areas:
+        if area.type != "VIEW_3D":
+            continue
+        region = next((r for r in area.regions if r.type == "WINDOW"), None)
+        if region is None:
+            continue
+        with context.temp_override(area=area, region=region):
+            bpy.ops.view3d.view_selected()

@@ -20,6 +20,7 @@ wrapping from the last waypoint back to the first at ``frame_end + 1``; times in
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +106,22 @@ def active_root(context):
     if isinstance(owner, str) and owner in bpy.data.objects:
         return bpy.data.objects[owner]
     return roots[0] if roots else None
+
+
+def mark_cell_robot(path, objs) -> None:
+    """Tag the hazards Import Cell made from the cell's [robot] with its name, so the Robot panel
+    can say where they came from (they are keyframed rigid bodies, not a posable URDF robot)."""
+    try:
+        with open(bpy.path.abspath(path), "rb") as fh:
+            urdf = tomllib.load(fh).get("robot", {}).get("urdf")
+    except (OSError, tomllib.TOMLDecodeError):
+        return
+    if not urdf:
+        return
+    for obj in objs:
+        if role(obj) == "HAZARD":
+            obj["camplace_cell_robot"] = Path(urdf).stem
+            obj["camplace_cell_file"] = str(path)
 
 
 def cell_robots(scene) -> dict:

@@ -5,7 +5,7 @@
 point attributes ``step`` (int), ``shade`` (√(k / peak), the colour-scale position,
 :func:`colours.importance_shade`) and ``rank`` (the share of all voxel-steps at least as important,
 :func:`colours.top_share_rank`).  The geometry-nodes modifier "CamPlace Importance Display" keeps
-the points of the frame's step (Scene Time → step), drops those outside the chosen top share and,
+the points of the frame's step (Scene Time → step, as :func:`timeline.step_index` maps it), drops those outside the chosen top share and,
 optionally, those beyond a slice plane, and puts a cube on each (30 … 100 % of Voxel Scale, by
 importance: importance is zero inside the robot, so its surface is wrapped in the most important
 voxels, and the gaps between the smaller ones keep it in sight); the cubes get one of
@@ -16,8 +16,8 @@ The modifier's inputs are the display's settings (sub-panel "Importance Display"
 panel: Top Share, Voxel Scale, Slice with its point and normal), stored in the .blend with the
 object; a viewport overlay draws the legend while the object is shown.
 
-Building it is a few vectorised ``foreach_set`` calls (the UR3 cell: well under a second), and
-the .blend holds 20 bytes per voxel-step instead of 70 meshes of cubes.
+Building it is a few vectorised ``foreach_set`` calls, and the .blend holds 20 bytes per
+voxel-step instead of a mesh of cubes per step.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import numpy as np
 import bpy
 
 from .colours import importance_colours, importance_shade, top_share_rank
+from .timeline import EDGE_TOLERANCE, step_index
 from ..ui.base import _Panel
 from ..ui.props import set_role
 
@@ -39,7 +40,7 @@ MODIFIER = "CamPlace Importance Display"
 BANDS = 8
 DEFAULT_TOP_SHARE = 0.3
 # Version of the node group's layout: a file with an older group gets a new one.
-GROUP_VERSION = 3
+GROUP_VERSION = 4
 
 # (name, socket type, default, min, max, description) of the modifier's inputs after Geometry.
 INPUTS = (
@@ -52,7 +53,7 @@ INPUTS = (
     ("Slice Normal", "NodeSocketVector", (0.0, 0.0, 1.0), None, None,
      "Voxels on this side of the plane are hidden"),
     ("First Frame", "NodeSocketFloat", 1.0, None, None, "Frame of step 0"),
-    ("Frames per Step", "NodeSocketFloat", 1.0, None, None, "Frames between steps"),
+    ("Cycle Frames", "NodeSocketFloat", 1.0, None, None, "Frames of the cycle (its steps are spread over them)"),
     ("Steps", "NodeSocketInt", 1, 1, None, "Steps of the cycle"),
     ("Voxel Size", "NodeSocketFloat", 0.05, 0.0, None, "Voxel edge length (m)"),
 )
@@ -143,11 +144,13 @@ def _group():
         n.inputs["Name"].default_value = name
         return n.outputs["Attribute"]
 
-    # The frame's step, as extract.cycle_frames maps them: floor((frame - first) / frames per step).
+    # The frame's step, the operations of timeline.step_index:
+    # floor((frame - first) * steps / length + EDGE_TOLERANCE), clamped to 0 … steps - 1.
     frame = _node(nodes, "GeometryNodeInputSceneTime", -1200, 300).outputs["Frame"]
-    step = _math(nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", _math(
-        nodes, links, "SUBTRACT", frame, inp["First Frame"], -1000, 300), inp["Frames per Step"], -850, 300),
-        None, -700, 300)
+    since = _math(nodes, links, "SUBTRACT", frame, inp["First Frame"], -1150, 300)
+    q = _math(nodes, links, "DIVIDE", _math(nodes, links, "MULTIPLY", since, inp["Steps"], -1000, 300),
+              inp["Cycle Frames"], -850, 300)
+    step = _math(nodes, links, "FLOOR", _math(nodes, links, "ADD", q, EDGE_TOLERANCE, -775, 300), None, -700, 300)
     last = _math(nodes, links, "SUBTRACT", inp["Steps"], 1.0, -700, 450)
     step = _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", step, 0.0, -550, 300), last, -400, 300)
     this_step = _math(nodes, links, "COMPARE", attr("step", 200), step, -250, 250, c=0.5)
@@ -230,8 +233,9 @@ def point_data(cell, imp):
             importance_shade(values, peak).astype(np.float32), top_share_rank(values))
 
 
-def build(scene, collection, cell, imp, frames):
-    """Create the display object in ``collection`` (main thread) and return it."""
+def build(scene, collection, cell, imp, timeline):
+    """Create the display object in ``collection`` (main thread) and return it; ``timeline``
+    (:class:`.timeline.Timeline`) is the cycle the map was computed for."""
     pos, step, shade, rank = point_data(cell, imp)
     mesh = bpy.data.meshes.new(IMPORTANCE)
     mesh.vertices.add(len(pos))
@@ -245,10 +249,8 @@ def build(scene, collection, cell, imp, frames):
     collection.objects.link(obj)
     mod = obj.modifiers.new(MODIFIER, "NODES")
     mod.node_group = _group()
-    frames = np.asarray(frames, float)
-    per_step = float(frames[1] - frames[0]) if len(frames) > 1 else 1.0
     lo, hi = cell.grid.origin, cell.grid.max_corner
-    for name, value in (("First Frame", float(frames[0])), ("Frames per Step", per_step),
+    for name, value in (("First Frame", float(timeline.first)), ("Cycle Frames", float(timeline.length)),
                         ("Steps", int(imp.importance.shape[0])), ("Voxel Size", float(cell.grid.voxel_size)),
                         ("Slice Point", tuple(float(v) for v in (np.asarray(lo) + np.asarray(hi)) / 2))):
         mod[input_identifier(name)] = value
@@ -273,15 +275,13 @@ def shown_points(obj, frame=None):
     """Indices of the points the display shows at ``frame`` (default: the current one), computed
     from the attributes exactly as the node group does (for tests and the legend)."""
     scene = bpy.context.scene
-    frame = scene.frame_current if frame is None else frame
+    frame = scene.frame_current + scene.frame_subframe if frame is None else frame
     mesh = obj.data
     n = len(mesh.vertices)
     step, rank = np.empty(n, np.int32), np.empty(n, np.float32)
     mesh.attributes["step"].data.foreach_get("value", step)
     mesh.attributes["rank"].data.foreach_get("value", rank)
-    first, per, steps = (get_input(obj, k) for k in ("First Frame", "Frames per Step", "Steps"))
-    s = min(max(np.floor((frame - first) / per), 0), steps - 1)
-    keep = (step == s) & (rank < get_input(obj, "Top Share") + 1e-6)
+    keep = (step == display_step(obj, frame)) & (rank < get_input(obj, "Top Share") + 1e-6)
     if get_input(obj, "Slice"):
         co = np.empty(3 * n, np.float32)
         mesh.vertices.foreach_get("co", co)
@@ -332,10 +332,14 @@ def _draw_legend():
     blf.draw(font, f"top {100 * get_input(obj, 'Top Share'):.0f} % shown, step {_current_step(obj) + 1}")
 
 
+def display_step(obj, frame):
+    """The step the display object ``obj`` shows at ``frame``: its graph's mapping, from its inputs."""
+    return step_index(frame, get_input(obj, "First Frame"), get_input(obj, "Cycle Frames"), get_input(obj, "Steps"))
+
+
 def _current_step(obj):
     scene = bpy.context.scene
-    first, per, steps = (get_input(obj, k) for k in ("First Frame", "Frames per Step", "Steps"))
-    return int(min(max(np.floor((scene.frame_current - first) / per), 0), steps - 1))
+    return display_step(obj, scene.frame_current + scene.frame_subframe)
 
 
 class CAMPLACE_PT_importance_display(_Panel, bpy.types.Panel):

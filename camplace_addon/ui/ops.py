@@ -18,10 +18,10 @@ from bpy_extras.io_utils import ImportHelper
 from mathutils import Vector
 
 from ...core import pipeline
-from ...core.cell.camera import pose_from_quaternion
 from .. import compute, live
 from ..jobs import JobOperator
-from ..scene import extract, results, build as scene_build
+from ..scene import extract, results, robot, build as scene_build
+from ..scene.timeline import Timeline
 from .base import error_message
 from .props import set_role
 
@@ -112,11 +112,6 @@ class CAMPLACE_OT_mark_static(_Mark, bpy.types.Operator):
     role = "STATIC"
 
 
-def _object_names(scene) -> dict:
-    """{name in the cell: object name} of the mount volumes and static obstacles, for messages."""
-    return {extract.cell_name(o): o.name for o in scene.objects if extract.role(o) in ("MOUNT_VOLUME", "STATIC")}
-
-
 class CAMPLACE_OT_plan(JobOperator, bpy.types.Operator):
     """Plan cameras for the scene's cycle (Esc cancels); results go to the "CamPlace Results" collection"""
     bl_idname = "camplace.plan"
@@ -142,7 +137,7 @@ class CAMPLACE_OT_plan(JobOperator, bpy.types.Operator):
         plan, scene = run.plan, context.scene
         if not plan.cameras:
             # the earlier result stays; the reason stays in the panel until the next plan
-            why = "; ".join(pipeline.no_camera_reasons(run, _object_names(scene)))
+            why = "; ".join(pipeline.no_camera_reasons(run, extract.object_labels(scene)))
             scene.camplace.plan_message = f"No camera found: {why}. The earlier result is kept."
             self.report({"WARNING"}, f"CamPlace: no camera found: {why}; the earlier result is kept")
             return
@@ -163,28 +158,17 @@ class CAMPLACE_OT_compute_importance(JobOperator, bpy.types.Operator):
 
     def bind(self, context):
         cell = extract.extract_workcell(context)
-        frames = extract.cycle_frames(context.scene)[0]
-        return functools.partial(_importance_job, cell, frames)
+        return functools.partial(_importance_job, cell, Timeline.of_scene(context.scene))
 
     def write(self, context, result):
-        cell, imp, frames = result
-        scene_build.write_importance(context.scene, cell, imp, frames)   # one object for the cycle
+        cell, imp, timeline = result
+        scene_build.write_importance(context.scene, cell, imp, timeline)   # one object for the cycle
         voxels = int((imp.importance > 0).sum())
         self.report({"INFO"}, f"CamPlace: importance over {imp.importance.shape[0]} steps ({voxels} voxel-steps > 0)")
 
 
-def _importance_job(cell, frames, progress):
-    return cell, compute.importance(cell, progress), frames
-
-
-def camera_poses(objs):
-    """(poses, names) of camera objects from their world location and rotation."""
-    poses, names = [], []
-    for obj in objs:
-        loc, rot, _ = obj.matrix_world.decompose()
-        poses.append(pose_from_quaternion(tuple(loc), tuple(rot)))
-        names.append(obj.name)
-    return poses, names
+def _importance_job(cell, timeline, progress):
+    return cell, compute.importance(cell, progress), timeline
 
 
 class CAMPLACE_OT_evaluate(JobOperator, bpy.types.Operator):
@@ -203,7 +187,7 @@ class CAMPLACE_OT_evaluate(JobOperator, bpy.types.Operator):
     def bind(self, context):
         cams = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
         cell = extract.extract_workcell(context)
-        poses, names = camera_poses(cams)
+        poses, names = extract.camera_poses(cams)
         return functools.partial(compute.evaluate, cell, poses, names)
 
     def write(self, context, run):
@@ -246,82 +230,23 @@ class CAMPLACE_OT_import_cell(bpy.types.Operator, ImportHelper):
 
     def execute(self, context):
         before = set(context.scene.objects)
-        cube = untouched_factory_cube(context.scene)
+        cube = extract.untouched_factory_cube(context.scene)
         try:
             cell = scene_build.import_cell(context, self.filepath)
         except Exception as exc:
             self.report({"ERROR"}, error_message(exc))
             return {"CANCELLED"}
         new = [o for o in context.scene.objects if o not in before]
-        mark_cell_robot(self.filepath, new)
+        robot.mark_cell_robot(self.filepath, new)
         if cube is not None:
             # the factory cube (2 m, at the origin) would hide the table and the robot
             mesh = cube.data
             bpy.data.objects.remove(cube, do_unlink=True)
             if mesh.users == 0:
                 bpy.data.meshes.remove(mesh)
-        frame_objects(context, new)
+        results.frame_objects(context, new)
         self.report({"INFO"}, f"CamPlace: imported {cell.name} ({len(cell.hazards)} hazard bodies, {cell.steps} steps)")
         return {"FINISHED"}
-
-
-def untouched_factory_cube(scene):
-    """Blender's startup cube when nobody changed it (name, place, size, mesh, no role), else None."""
-    obj = scene.objects.get("Cube")
-    if obj is None or obj.type != "MESH" or obj.camplace.role != "NONE" or obj.animation_data is not None:
-        return None
-    # custom properties a user added (Blender < 4.4 also lists registered groups such as ours in keys())
-    custom = [k for k in obj.keys() if k not in obj.bl_rna.properties]
-    if obj.modifiers or obj.children or obj.parent is not None or obj.data.users != 1 or custom:
-        return None
-    if any(abs(a - b) > 1e-6 for row_a, row_b in zip(obj.matrix_world, ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0),
-                                                                          (0, 0, 0, 1))) for a, b in zip(row_a, row_b)):
-        return None
-    verts = obj.data.vertices
-    if len(verts) != 8 or len(obj.data.polygons) != 6 or any(abs(abs(c) - 1.0) > 1e-6 for v in verts for c in v.co):
-        return None
-    return obj
-
-
-def mark_cell_robot(path, objs) -> None:
-    """Tag the hazards Import Cell made from the cell's [robot] with its name, so the Robot panel
-    can say where they came from (they are keyframed rigid bodies, not a posable URDF robot)."""
-    import tomllib
-    from pathlib import Path
-
-    try:
-        with open(bpy.path.abspath(path), "rb") as fh:
-            urdf = tomllib.load(fh).get("robot", {}).get("urdf")
-    except (OSError, tomllib.TOMLDecodeError):
-        return
-    if not urdf:
-        return
-    for obj in objs:
-        if extract.role(obj) == "HAZARD":
-            obj["camplace_cell_robot"] = Path(urdf).stem
-            obj["camplace_cell_file"] = str(path)
-
-
-def frame_objects(context, objs) -> None:
-    """Frame ``objs`` in every 3D view of the window (nothing without a window, e.g. batch mode)."""
-    if context.window is None or not objs:
-        return
-    layer = context.view_layer
-    for o in context.selected_objects:
-        o.select_set(False)
-    for o in objs:
-        if o.visible_get():
-            o.select_set(True)
-    workspace = next((o for o in objs if extract.role(o) == "WORKSPACE"), objs[0])
-    layer.objects.active = workspace
-    for area in context.window.screen.areas:
-        if area.type != "VIEW_3D":
-            continue
-        region = next((r for r in area.regions if r.type == "WINDOW"), None)
-        if region is None:
-            continue
-        with context.temp_override(area=area, region=region):
-            bpy.ops.view3d.view_selected()
 
 
 class CAMPLACE_OT_function_add(bpy.types.Operator):

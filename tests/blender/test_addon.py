@@ -28,18 +28,7 @@ A = Installed("camplace_addon")   # A.cli, A.compute, A.scene.extract, A.scene.b
 C = Installed("core")             # C.pipeline, C.cellfile, C.errors, ...
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    """The extension is installed and enabled (registered) for every test of this module."""
-    return installed_extension
-
-
-@pytest.fixture
-def arm2():
-    """A fresh scene holding the imported arm2 cell (the conftest resets the file per test)."""
-    A.compute.clear_cache()
-    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
-    return bpy.context.scene
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 @pytest.fixture(scope="module")
@@ -609,8 +598,8 @@ def _green_red(px):
 
 def _step_coverage(scene, cams):
     """(seen, unseen) counts of the voxels with importance > 0 at the current frame's step."""
-    poses, names = A.ui.ops.camera_poses(cams)
-    step = A.render.operators._step_of_frame(scene)
+    poses, names = A.scene.extract.camera_poses(cams)
+    step = A.scene.extract.step_of_frame(scene)
     _, seen = A.compute.coverage_voxels(A.scene.extract.extract_workcell(bpy.context), poses, names, step)
     return int(seen.sum()), int((~seen).sum())
 

@@ -27,9 +27,7 @@ A = Installed("camplace_addon")
 C = Installed("core")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 @pytest.fixture
@@ -68,7 +66,7 @@ def _core_evaluation(scene):
     """The core's evaluation of the result cameras' current poses on a freshly extracted cell,
     without any cache (nothing shared with the live state)."""
     cams = _cams(scene)
-    poses, names = A.ui.ops.camera_poses(cams)
+    poses, names = A.scene.extract.camera_poses(cams)
     cell = A.scene.extract.extract_workcell(bpy.context)
     return C.pipeline.evaluate_cell(cell, poses, names, cache=None)
 

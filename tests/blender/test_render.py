@@ -22,17 +22,7 @@ C = Installed("core")
 SIZE = (320, 240)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
-
-
-@pytest.fixture
-def arm2():
-    A.compute.clear_cache()
-    bpy.data.objects.remove(bpy.data.objects["Cube"])   # the factory cube would hide the cell
-    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
-    return bpy.context.scene
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 @pytest.fixture
@@ -86,8 +76,8 @@ def _render(path, view, **kw):
 
 
 def _step_coverage(scene, cams):
-    poses, names = A.ui.ops.camera_poses(cams)
-    step = A.render.operators._step_of_frame(scene)
+    poses, names = A.scene.extract.camera_poses(cams)
+    step = A.scene.extract.step_of_frame(scene)
     _, seen = A.compute.coverage_voxels(A.scene.extract.extract_workcell(bpy.context), poses, names, step)
     return int(seen.sum()), int((~seen).sum())
 
@@ -137,7 +127,7 @@ def _robot_box(scene, cams, size):
     r = scene.render
     saved = (r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y)
     r.resolution_x, r.resolution_y, r.resolution_percentage, r.pixel_aspect_x, r.pixel_aspect_y = *size, 100, 1.0, 1.0
-    cam = A.render.operators.framing_camera(scene, *A.render.operators._framing_bounds(scene, cams), size[0] / size[1])
+    cam = A.render.objects.framing_camera(scene, *A.render.objects.framing_bounds(scene, cams), size[0] / size[1])
     try:
         pts = []
         for obj in scene.objects:
@@ -224,9 +214,9 @@ def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
 def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planned, tmp_path):
     blend = tmp_path / "cell.blend"
     assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
-    assert A.render.operators.default_image_path("coverage") == str(tmp_path / "cell_coverage.png")
+    assert A.render.options.default_image_path("coverage") == str(tmp_path / "cell_coverage.png")
     (tmp_path / "cell_coverage.png").write_bytes(b"taken")
-    assert A.render.operators.default_image_path("coverage") == str(tmp_path / "cell_coverage_2.png")
+    assert A.render.options.default_image_path("coverage") == str(tmp_path / "cell_coverage_2.png")
     op = A.render.operators.CAMPLACE_OT_render
     assert op.filename_ext == ".png" and op.check_extension
     size = blend.stat().st_size
@@ -234,7 +224,7 @@ def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planne
     with pytest.raises(RuntimeError, match="exists and is not an image; refusing to write over it"):
         _render(tmp_path / "cell_coverage.png", "coverage", replace=True)
     with pytest.raises(C.errors.CellError, match="is not an image"):
-        A.render.operators.check_output(blend, replace=True)
+        A.render.options.check_output(blend, replace=True)
     # The .blend's own name gets ".png" added (as the browser's check_extension does).
     assert _render(blend, "coverage") == {"FINISHED"}
     assert (tmp_path / "cell.blend.png").is_file()
@@ -259,17 +249,17 @@ def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planne
 
 def test_choose_engine_without_egl():
     missing = "libcamplace-no-such-EGL.so.1"
-    assert not A.render.operators.egl_available(missing)
-    engine, note = A.render.operators.choose_engine("auto", background=True, platform="linux", library=missing)
+    assert not A.render.engine.egl_available(missing)
+    engine, note = A.render.engine.choose_engine("auto", background=True, platform="linux", library=missing)
     assert engine == "CYCLES" and "libegl1 libegl-mesa0" in note and "Cycles on the CPU" in note
     with pytest.raises(C.errors.CellError, match="--engine workbench: .*libegl1 libegl-mesa0.*--engine cycles"):
-        A.render.operators.choose_engine("workbench", background=True, platform="linux", library=missing)
+        A.render.engine.choose_engine("workbench", background=True, platform="linux", library=missing)
     # With a window, or off Linux, Workbench has its context; Cycles is always possible.
-    assert A.render.operators.choose_engine("auto", background=False, platform="linux", library=missing) == ("BLENDER_WORKBENCH", "")
-    assert A.render.operators.choose_engine("auto", background=True, platform="win32", library=missing)[0] == "BLENDER_WORKBENCH"
-    assert A.render.operators.choose_engine("cycles", library=missing) == ("CYCLES", "")
+    assert A.render.engine.choose_engine("auto", background=False, platform="linux", library=missing) == ("BLENDER_WORKBENCH", "")
+    assert A.render.engine.choose_engine("auto", background=True, platform="win32", library=missing)[0] == "BLENDER_WORKBENCH"
+    assert A.render.engine.choose_engine("cycles", library=missing) == ("CYCLES", "")
     with pytest.raises(C.errors.CellError, match="--engine 'eevee'"):
-        A.render.operators.choose_engine("eevee")
+        A.render.engine.choose_engine("eevee")
 
 
 def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
@@ -278,7 +268,7 @@ def test_cycles_fallback_renders_the_same_content(planned, tmp_path):
     planned.world = None
     out = tmp_path / "cycles.png"
     before = _scene_state(planned)
-    path, engine, note = A.render.operators.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
+    path, engine, note = A.render.images.render_image(bpy.context, out, "coverage", (200, 150), engine="cycles")
     assert path == str(out)
     assert engine == "CYCLES" and note == ""
     green, red = _green_red(_pixels(out)[1])
@@ -318,6 +308,38 @@ def test_cli_render_image_animation_and_help(tmp_path, capsys):
     text = " ".join(capsys.readouterr().out.split())
     for words in ("--view", "importance:", "coverage: green = seen", "auto (default)", "--engine", "libegl1 libegl-mesa0"):
         assert words in text, words
+
+
+@pytest.mark.skipif(not bpy.app.build_options.codec_ffmpeg, reason="this Blender has no FFmpeg")
+def test_a_second_blender_encodes_the_frames_by_running_encode_py(tmp_path, monkeypatch):
+    """The path a real Blender takes: encode.py run as a script (``--python encode.py -- <json>``)
+    in another process.  A stand-in executable runs it the way Blender does, as ``__main__``."""
+    import subprocess
+    import sys
+
+    P = A.render.present
+    frames = []
+    for i in range(3):
+        img = P.background(64, 96)
+        P.fill_rect(img, 10 * i, 10, 10 * i + 20, 30, (1.0, 0.2, 0.2), 1.0)
+        frames.append(str(tmp_path / f"frame_{i + 1:04d}.png"))
+        P.write_png(frames[-1], img, f"step {i + 1}")
+    fake = tmp_path / "blender"
+    fake.write_text(f"#!{sys.executable}\n"
+                    "import runpy, sys\n"
+                    "assert sys.argv[1:5] == ['-b', '--factory-startup', '--python-exit-code', '1'], sys.argv\n"
+                    "runpy.run_path(sys.argv[sys.argv.index('--python') + 1], run_name='__main__')\n")
+    fake.chmod(0o755)
+    calls = []
+    real_run = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: calls.append(cmd) or real_run(cmd, **kw))
+    monkeypatch.setattr(A.render.encode, "blender_executable", lambda: str(fake))
+    movie = tmp_path / "out.mp4"
+    assert A.render.encode.encode_mp4(frames, str(movie), (96, 64), 4.0)
+    assert [c[0] for c in calls] == [str(fake)] and calls[0][-2] == "--"
+    assert movie.read_bytes()[4:8] == b"ftyp"
+    # no scene of its own in this Blender: the encoding ran in the other process
+    assert not any(sc.name.startswith("CamPlace Render") for sc in bpy.data.scenes)
 
 
 # --------------------------------------------------------------------------------------------

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -11,22 +9,10 @@ import bpy
 
 from .helpers import Installed
 
-REPO = Path(__file__).resolve().parents[2]
-CELL = REPO / "tests" / "data" / "arm2_cell.toml"
 A = Installed("camplace_addon")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon(installed_extension):
-    return installed_extension
-
-
-@pytest.fixture
-def arm2():
-    A.compute.clear_cache()
-    bpy.data.objects.remove(bpy.data.objects["Cube"])
-    assert bpy.ops.camplace.import_cell(filepath=str(CELL)) == {"FINISHED"}
-    return bpy.context.scene
+pytestmark = pytest.mark.usefixtures("addon")
 
 
 def _evaluated_cubes(obj):
@@ -67,6 +53,41 @@ def test_one_object_for_the_cycle_follows_the_frame(arm2):
     # Re-running replaces the object; no duplicates, no per-step objects.
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
     assert len(bpy.data.collections["CamPlace Importance"].objects) == 1
+
+
+def test_the_graph_shows_the_timelines_step_at_and_around_the_step_edges(arm2):
+    """Steps between frames (12 steps over 26 frames: a step every 2.17 frames, where a plain
+    floor((frame - first) / frames per step) puts some step frames into the step before): at every
+    integer frame and at each step's own frame (a subframe) the display shows the points of the
+    step :meth:`Timeline.step_of` gives, the step before only just before that frame."""
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
+    obj = A.scene.voxels.importance_object()
+    vox = A.scene.voxels
+    vox.set_input(obj, "Top Share", 1.0)
+    line = A.scene.timeline.Timeline(first=1, length=26, steps=12, fps=24.0)
+    vox.set_input(obj, "First Frame", float(line.first))
+    vox.set_input(obj, "Cycle Frames", float(line.length))
+    mesh = obj.data
+    step = np.empty(len(mesh.vertices), np.int32)
+    mesh.attributes["step"].data.foreach_get("value", step)
+    co = np.empty(3 * len(mesh.vertices), np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    edges = line.step_frames()
+    frames = [float(f) for f in range(0, 29)] + [float(f) for f in edges] + [float(f) - 0.02 for f in edges[1:]]
+    seen_steps = set()
+    for frame in frames:
+        whole = int(np.floor(frame))
+        arm2.frame_set(whole, subframe=frame - whole)
+        want = line.step_of(frame)
+        assert vox.display_step(obj, frame) == want
+        centres, _ = _evaluated_cubes(obj)
+        np.testing.assert_allclose(_sorted_rows(centres), _sorted_rows(co[step == want]), atol=1e-4,
+                                   err_msg=f"frame {frame}: step {want}")
+        seen_steps.add(want)
+    assert seen_steps == set(range(12))
+    # the check tells steps apart: neighbouring steps show different voxels
+    assert all(not np.array_equal(_sorted_rows(co[step == k]), _sorted_rows(co[step == k + 1])) for k in range(11))
 
 
 def test_top_share_keeps_the_most_important_and_colours_rise(arm2):
