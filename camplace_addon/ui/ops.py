@@ -4,7 +4,8 @@
 A bad input is reported with ``self.report({'ERROR'}, <CellError's one-line message>)`` and the
 scene is left as it was: results are written only after a successful run, on the main thread.
 Operators that change the scene are one undo step (``'UNDO'``; a modal one pushes it when it
-finishes, so a cancelled run leaves no step).
+finishes, so a cancelled run leaves no step).  The long ones (Plan, Compute Importance, Evaluate)
+run through :class:`camplace_addon.jobs.JobOperator`: they define only ``bind`` and ``write``.
 """
 
 from __future__ import annotations
