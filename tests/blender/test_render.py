@@ -1,6 +1,6 @@
-"""Presentation images and animations (camplace_addon/render/operators.py, present.py) on the arm2 cell.
+"""Presentation images and animations (camplace_addon/render/) on the arm2 cell.
 
-Renders are small (≤ 240 × 160) so the file runs in well under a minute.
+Renders are small (≤ 320 × 240): the checks read colours and positions, not detail.
 """
 
 from __future__ import annotations
@@ -209,7 +209,7 @@ def test_planned_cameras_are_coloured_labelled_with_frustums(planned):
 
 
 # --------------------------------------------------------------------------------------------
-# output files (issue 10, item 2: Render Image overwrote the .blend)
+# output files: a render writes a new PNG and never over a file CamPlace did not make (a .blend, say)
 
 def test_output_file_is_a_new_png_and_foreign_files_are_never_overwritten(planned, tmp_path):
     blend = tmp_path / "cell.blend"
