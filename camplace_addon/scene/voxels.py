@@ -206,9 +206,13 @@ def input_identifier(name: str) -> str:
 
 
 def display_modifier(obj):
-    """The object's display modifier, or None."""
+    """The object's display modifier, or None — also when its node group is of another
+    :data:`GROUP_VERSION` (a file saved with another layout of the inputs: Compute Importance
+    replaces that object; until then the panel and the legend leave it alone)."""
     mod = obj.modifiers.get(MODIFIER) if obj is not None else None
-    return mod if mod is not None and mod.type == "NODES" else None
+    if mod is None or mod.type != "NODES" or mod.node_group is None:
+        return None
+    return mod if mod.node_group.get("camplace_version") == GROUP_VERSION else None
 
 
 def importance_object(scene=None):

@@ -144,6 +144,34 @@ def test_old_per_step_objects_are_replaced(arm2):
     assert [o.name for o in coll.objects] == ["CamPlace Importance"]
 
 
+def test_a_display_of_another_group_version_is_left_alone_until_computed_again(arm2):
+    """A file saved with another layout of the display's inputs: the panel and the legend do not
+    read that object's inputs by today's names, and Compute Importance replaces it."""
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
+    vox = A.scene.voxels
+    obj = vox.importance_object()
+    obj.modifiers[vox.MODIFIER].node_group["camplace_version"] = vox.GROUP_VERSION - 1
+    assert vox.display_modifier(obj) is None and vox.importance_object() is None
+    layout = _Layout()
+    panel = type("P", (), {"layout": layout})()
+    vox.CAMPLACE_PT_importance_display.draw(panel, bpy.context)
+    assert layout.labels == ["Compute Importance to show the map"]
+    assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
+    new = vox.importance_object()
+    assert new is not None and new.modifiers[vox.MODIFIER].node_group["camplace_version"] == vox.GROUP_VERSION
+    assert [o.name for o in bpy.data.collections["CamPlace Importance"].objects] == [new.name]
+
+
+class _Layout:
+    """Records what a panel's draw puts on it (labels only)."""
+
+    def __init__(self):
+        self.labels = []
+
+    def label(self, text="", **_):
+        self.labels.append(text)
+
+
 def test_compact_data(arm2, tmp_path):
     """20 bytes per voxel-step in the .blend: positions, step, shade, rank — no cube meshes."""
     assert bpy.ops.camplace.compute_importance() == {"FINISHED"}
