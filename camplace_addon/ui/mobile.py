@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Mobile manipulators in Blender (Stähr et al. 2014): plan or load, then show it on the timeline.
 
-- **Plan** (``camplace.mobile_plan``): runs the same :func:`core.mobile.pipeline.plan_mobile` as
+- **Plan** (operator ``camplace.mobile_plan``): runs the same :func:`core.mobile.pipeline.plan_mobile` as
   ``camplace plan`` on a mobile cell file, in a worker thread (:class:`camplace_addon.jobs.JobOperator`:
   a progress bar, Esc cancels, one undo step; a failed or cancelled run leaves the scene and the
   output folder as they were). The candidate scan goes through the session cache
