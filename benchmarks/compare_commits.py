@@ -7,8 +7,8 @@ stated as a ratio measured in one run: the reference commit is checked out into 
 worktree, both trees run the same commands with the same venv (``python -m camplace`` with the tree's
 ``core/`` first on ``sys.path`` under the name ``camplace``), alternating ``ref, new, ref, new, ...`` so
 that a change of machine load hits both alike. Each command is a fresh process (start-up included),
-with ``--no-cache`` for a cold plan; the ``*_replan`` cases first fill a cache in a fresh temporary
-folder, then time a re-plan with a different camera count. The plans of the two trees are compared
+with ``--no-cache`` for a cold plan; a ``*_replan`` case first fills one cache per tree (untimed), then
+times re-plans with a different camera count against it. The plans of the two trees are compared
 too (camera positions, directions and coverage): a speed-up that changed the answer is reported.
 """
 
@@ -79,19 +79,23 @@ def measure(ref_tree: Path, new_tree: Path, names: list, repeat: int, scratch: P
         cell, plan_args, replan_args = CASES[name]
         runs = {"ref": [], "new": []}
         plans = {}
+        caches = {}
+        if replan_args is not None:
+            # One untimed plan per tree fills its own cache; every timed run is then a re-plan.
+            for side in ("ref", "new"):
+                caches[side] = scratch / f"cache_{name}_{side}"
+                _run(trees[side], pkgs[side], ["plan", str(trees[side] / cell), *plan_args, "--cache-dir",
+                                               str(caches[side]), "--quiet", "--out", str(scratch / f"{name}_{side}_fill")], {})
         for i in range(repeat):
             for side in ("ref", "new"):
                 tree = trees[side]
                 out = scratch / f"{name}_{side}_{i}"
                 if replan_args is None:
                     args = ["plan", str(tree / cell), *plan_args, "--no-cache", "--quiet", "--out", str(out)]
-                    wall, cpu = _run(tree, pkgs[side], args, {})
                 else:
-                    cache = scratch / f"cache_{name}_{side}_{i}"
-                    _run(tree, pkgs[side], ["plan", str(tree / cell), *plan_args, "--cache-dir", str(cache), "--quiet",
-                                            "--out", str(out) + "_fill"], {})
-                    args = ["plan", str(tree / cell), *replan_args, "--cache-dir", str(cache), "--quiet", "--out", str(out)]
-                    wall, cpu = _run(tree, pkgs[side], args, {})
+                    args = ["plan", str(tree / cell), *replan_args, "--cache-dir", str(caches[side]), "--quiet",
+                            "--out", str(out)]
+                wall, cpu = _run(tree, pkgs[side], args, {})
                 runs[side].append({"wall_s": wall, "cpu_s": cpu})
                 plans[side] = _plan_summary(out / "plan.json")
                 print(f"{name:12s} {side} run {i + 1}: wall {wall:7.2f} s  cpu {cpu:7.2f} s", flush=True)
