@@ -17,13 +17,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from commands import cli_run  # benchmarks/commands.py, beside this script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,17 +49,9 @@ def _package_dir(tree: Path, scratch: Path) -> Path:
 
 
 def _run(tree: Path, pkg: Path, args: list, env_extra: dict) -> tuple:
-    """(wall s, CPU s) of one ``python -m camplace`` process; raises when it fails."""
+    """(wall s, CPU s) of one ``python -m camplace`` process of ``tree`` (its core/ first on the path)."""
     env = dict(os.environ, PYTHONPATH=str(pkg), PYTHONDONTWRITEBYTECODE="1", **env_extra)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "camplace", *args], cwd=tree, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if done.returncode != 0:
-        raise RuntimeError(f"{tree}: camplace {' '.join(args)} exited {done.returncode}:\n{done.stderr[-2000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return cli_run(args, cwd=tree, env=env)
 
 
 def _plan_summary(plan_json: Path) -> dict:

@@ -35,6 +35,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from commands import cli_run  # noqa: E402  (benchmarks/commands.py, beside this script)
+
 from camplace.cell.camera import look_at  # noqa: E402
 from camplace.cell.cellfile import load_cell  # noqa: E402
 from camplace.stages import evaluate, importance_for, plan, prepare  # noqa: E402
@@ -50,23 +52,6 @@ def timed(fn, *args, **kw):
 #: Issue 13's targets: a cold UR3 plan in 15 s, a CLI re-plan in 1 s (issue 7's were 60 s and 5 s).
 PLAN_TARGET_S = 15.0
 REPLAN_TARGET_S = 1.0
-
-
-def cli_run(args: list) -> tuple:
-    """(wall s, CPU s) of one ``camplace`` command in a fresh process, as a user runs it: Python
-    start-up and imports included. CPU is user + system of the child."""
-    import resource
-    import subprocess
-
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "camplace", *map(str, args)], capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if done.returncode != 0:
-        raise RuntimeError(f"camplace {' '.join(map(str, args))} failed ({done.returncode}): {done.stderr[-2000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
 
 
 def bench_plan(cell_path: Path, work: Path) -> dict:

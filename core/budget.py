@@ -366,11 +366,17 @@ def check_stage(stage: str, counts: PlanCounts, limit_gb: float) -> int:
     estimate, the limit and the fix when its estimate exceeds ``limit_gb``; the estimate otherwise."""
     need = plan_memory(counts)[stage]
     if need > _gb(limit_gb):
-        raise CellError(f"{stage} stage: estimated peak memory {need / 1e9:.3g} GB is above the memory limit of "
-                        f"{limit_gb:g} GB (grid {'x'.join(str(int(s)) for s in counts.grid_shape)} voxels, "
-                        f"{counts.steps} steps, {sum(int(b[1]) for b in counts.bodies)} hazard triangles, "
-                        f"{counts.candidates} candidates); {_FIXES[stage]} (or raise planner.memory_limit_gb)")
+        _refuse(stage, need, limit_gb, f"grid {'x'.join(str(int(s)) for s in counts.grid_shape)} voxels, "
+                f"{counts.steps} steps, {sum(int(b[1]) for b in counts.bodies)} hazard triangles, "
+                f"{counts.candidates} candidates", _FIXES[stage])
     return need
+
+
+def _refuse(stage: str, need: int, limit_gb: float, sizes: str, fix: str) -> None:
+    """The one refusal message of both planners' memory guards: the stage, its estimate, the
+    limit, the sizes it follows from and what to change."""
+    raise CellError(f"{stage} stage: estimated peak memory {need / 1e9:.3g} GB is above the memory limit of "
+                    f"{limit_gb:g} GB ({sizes}); {fix} (or raise planner.memory_limit_gb)")
 
 
 # --- Mobile manipulators (:mod:`core.mobile`) -----------------------------------------------
@@ -503,8 +509,7 @@ def check_mobile_stage(stage: str, counts: MobileCounts, limit_gb: float) -> int
     it, the estimate, the limit and the fix when its estimate exceeds ``limit_gb``; the estimate otherwise."""
     need = mobile_memory(counts)[stage]
     if need > _gb(limit_gb):
-        raise CellError(f"{stage} stage: estimated peak memory {need / 1e9:.3g} GB is above the memory limit of "
-                        f"{limit_gb:g} GB ({counts.cells} cells, {counts.configurations} configurations, "
-                        f"{counts.positions} x {counts.orientations} candidate poses, "
-                        f"{counts.human_bits} human cells); {_MOBILE_FIXES[stage]} (or raise planner.memory_limit_gb)")
+        _refuse(stage, need, limit_gb, f"{counts.cells} cells, {counts.configurations} configurations, "
+                f"{counts.positions} x {counts.orientations} candidate poses, {counts.human_bits} human cells",
+                _MOBILE_FIXES[stage])
     return need

@@ -18,15 +18,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
+import snapshot_tools
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAPSHOTS = Path(__file__).parent / "data" / "snapshots"
 SCENES = ROOT / "sample_scenes" / "mobile_manipulator"
-UPDATE = os.environ.get("CAMPLACE_UPDATE_SNAPSHOTS") == "1"
 REGENERATE = ("if this change is intended, regenerate the snapshots with\n"
               "    CAMPLACE_UPDATE_SNAPSHOTS=1 .venv/bin/python -m pytest tests/test_mobile_snapshots.py\n"
               "and commit tests/data/snapshots/mobile_s*.json (and docs/mobile_manipulator.md where it prints them)")
@@ -59,50 +57,20 @@ def fingerprint(doc: dict) -> dict:
     }
 
 
-def differences(stored, actual, path="") -> list:
-    """Human-readable differences between a stored and a fresh fingerprint, within the tolerances."""
-    out = []
-    if isinstance(stored, dict) and isinstance(actual, dict):
-        for key in sorted(set(stored) | set(actual)):
-            if key not in stored or key not in actual:
-                out.append(f"{path}{key}: stored {stored.get(key, '<missing>')!r}, now {actual.get(key, '<missing>')!r}")
-            else:
-                out += differences(stored[key], actual[key], f"{path}{key}.")
-    elif isinstance(stored, list) and isinstance(actual, list):
-        if len(stored) != len(actual):
-            out.append(f"{path[:-1]}: stored {len(stored)} entries, now {len(actual)}: {stored!r} → {actual!r}")
-        else:
-            for i, (a, b) in enumerate(zip(stored, actual)):
-                out += differences(a, b, f"{path}{i}.")
-    elif isinstance(stored, float) or isinstance(actual, float):
-        key = path[:-1]
-        if isinstance(stored, bool) or isinstance(actual, bool) or stored is None or actual is None:
-            ok = stored == actual
-        elif ".position." in key or ".quaternion_wxyz." in key:
-            ok = abs(stored - actual) <= POSE_TOL
-        elif ".rpy_deg." in key:
-            ok = abs(stored - actual) <= ANGLE_TOL
-        else:
-            ok = math.isclose(stored, actual, rel_tol=COST_REL, abs_tol=1e-12)
-        if not ok:
-            out.append(f"{key}: stored {stored!r}, now {actual!r}")
-    elif stored != actual:
-        out.append(f"{path[:-1]}: stored {stored!r}, now {actual!r}")
-    return out
+def _close(key: str, stored: float, actual: float) -> bool:
+    if ".position." in key or ".quaternion_wxyz." in key:
+        return abs(stored - actual) <= POSE_TOL
+    if ".rpy_deg." in key:
+        return abs(stored - actual) <= ANGLE_TOL
+    return math.isclose(stored, actual, rel_tol=COST_REL, abs_tol=1e-12)
+
+
+def differences(stored, actual) -> list:
+    return snapshot_tools.differences(stored, actual, _close)
 
 
 def check_snapshot(name: str, actual: dict) -> None:
-    """Compare ``actual`` with tests/data/snapshots/<name>.json (or write it when updating)."""
-    path = SNAPSHOTS / f"{name}.json"
-    if UPDATE:
-        path.write_text(json.dumps(actual, indent=2) + "\n")
-        return
-    if not path.exists():
-        pytest.fail(f"no snapshot {path.relative_to(ROOT)}; {REGENERATE}")
-    diff = differences(json.loads(path.read_text()), actual)
-    if diff:
-        pytest.fail(f"{name}: the plan differs from its snapshot {path.relative_to(ROOT)}:\n  " + "\n  ".join(diff)
-                    + f"\n{REGENERATE}")
+    snapshot_tools.check_snapshot(name, actual, _close, REGENERATE)
 
 
 def _needs_ur5():

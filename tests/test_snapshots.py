@@ -17,19 +17,17 @@ busy machine). It is marked ``slow``; it runs by default (and in CI), ``-m "not 
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
 import pytest
+import snapshot_tools
 
 from camplace.cell.cellfile import load_cell
 from camplace.pipeline import plan_cell
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAPSHOTS = Path(__file__).parent / "data" / "snapshots"
 UR3 = ROOT / "sample_scenes" / "ur3_cell"
-UPDATE = os.environ.get("CAMPLACE_UPDATE_SNAPSHOTS") == "1"
 REGENERATE = ("if this change is intended, regenerate the snapshots with\n"
               "    CAMPLACE_UPDATE_SNAPSHOTS=1 .venv/bin/python -m pytest tests/test_snapshots.py\n"
               "and commit tests/data/snapshots/ (and README.md / docs where they print these numbers)")
@@ -73,53 +71,20 @@ def fingerprint(run) -> dict:
     }
 
 
-def differences(stored, actual, path="") -> list:
-    """Human-readable differences between a stored and a fresh fingerprint, within the tolerances."""
-    out = []
-    if isinstance(stored, dict):
-        for key in sorted(set(stored) | set(actual)):
-            if key not in stored or key not in actual:
-                out.append(f"{path}{key}: stored {stored.get(key, '<missing>')!r}, now {actual.get(key, '<missing>')!r}")
-            else:
-                out += differences(stored[key], actual[key], f"{path}{key}.")
-    elif isinstance(stored, list):
-        if len(stored) != len(actual):
-            out.append(f"{path[:-1]}: stored {len(stored)} entries, now {len(actual)}: {stored!r} → {actual!r}")
-        else:
-            for i, (a, b) in enumerate(zip(stored, actual)):
-                out += differences(a, b, f"{path}{i}.")
-    elif isinstance(stored, float) or isinstance(actual, float):
-        key = path[:-1]
-        if stored is None or actual is None:
-            ok = stored is actual
-        elif "importance_total" in key:
-            ok = math.isclose(stored, actual, rel_tol=1e-6)
-        elif ".position." in key or ".forward." in key:
-            ok = abs(stored - actual) <= POSE_TOL
-        else:                                             # coverage, gains, per-step coverage, target
-            ok = abs(stored - actual) <= COVERAGE_TOL
-        if not ok:
-            out.append(f"{key}: stored {stored!r}, now {actual!r}")
-    elif stored != actual:
-        out.append(f"{path[:-1]}: stored {stored!r}, now {actual!r}")
-    return out
+def _close(key: str, stored: float, actual: float) -> bool:
+    if "importance_total" in key:
+        return math.isclose(stored, actual, rel_tol=1e-6)
+    if ".position." in key or ".forward." in key:
+        return abs(stored - actual) <= POSE_TOL
+    return abs(stored - actual) <= COVERAGE_TOL          # coverage, gains, per-step coverage, target
+
+
+def differences(stored, actual) -> list:
+    return snapshot_tools.differences(stored, actual, _close)
 
 
 def check_snapshot(name: str, actual: dict) -> dict:
-    """Compare ``actual`` with tests/data/snapshots/<name>.json (or write it when updating)."""
-    path = SNAPSHOTS / f"{name}.json"
-    if UPDATE:
-        SNAPSHOTS.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(actual, indent=2) + "\n")
-        return actual
-    if not path.exists():
-        pytest.fail(f"no snapshot {path.relative_to(ROOT)}; {REGENERATE}")
-    stored = json.loads(path.read_text())
-    diff = differences(stored, actual)
-    if diff:
-        pytest.fail(f"{name}: the plan differs from its snapshot {path.relative_to(ROOT)}:\n  " + "\n  ".join(diff)
-                    + f"\n{REGENERATE}", pytrace=False)
-    return stored
+    return snapshot_tools.check_snapshot(name, actual, _close, REGENERATE)
 
 
 def test_differences_sees_what_it_should():
