@@ -1,0 +1,299 @@
+"""Derive the xArm7 wall cell's work-cycle waypoints by inverse kinematics, and check the cell.
+
+A UFactory xArm7 (7 joints) hangs on the back wall above a test bench, its base axis horizontal
+(pointing at the operator). With a suction cup it takes a part from the input tray (left), puts
+it into the tester (front centre, by the operator), waits above it while the test runs, takes it
+out again and drops it into the output tray (right), then returns to its home pose. Every
+station is approach (tip 0.10 m above) -> working pose (dwell) -> retreat; the cup points
+straight down (world -Z) at every waypoint.
+
+IK: damped least squares on [tip position; cup axis] (the task of the UR3 sample's ``solve_ik``)
+with the arm's redundancy used to stay near one reference posture (null-space pull), each pose
+seeded from the previous one, iterates clipped into the URDF limits. The Jacobian and FK are the
+UR3 sample script's ``Chain`` (``sample_scenes/ur3_cell/make_waypoints.py``, loaded under its own
+module name), cross-checked against yourdfpy's FK; the swept volume is taken from the hazard bodies
+CamPlace itself builds (``load_cell`` on a copy of ``cell.toml`` sampled every 0.05 s).
+
+Running this script solves the waypoints, checks them (tip error < 1 mm, axis error < 1 deg,
+URDF limits, joint steps, peak joint speed, clearances to the wall, bench and stations, the
+mount volumes' distance to the robot, the [grid] rule) and rewrites only the block between
+``# BEGIN WAYPOINTS`` and ``# END WAYPOINTS`` in ``cell.toml``. ``--check`` writes nothing and
+fails unless that block is exactly what the script solves.
+
+    .venv/bin/python benchmarks/cells/xarm7_wall/make_waypoints.py [--check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import re
+import sys
+import tempfile
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from camplace.cell.robot import load_urdf, resolve_uri
+
+CELL_DIR = Path(__file__).resolve().parent
+CELL_FILE = CELL_DIR / "cell.toml"
+REPO = CELL_DIR.parents[2]
+
+
+def _ur3_helpers():
+    """The UR3 sample's make_waypoints.py, imported under its own name (no clash with others)."""
+    name = "camplace_sample_ur3_make_waypoints"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, REPO / "sample_scenes" / "ur3_cell" / "make_waypoints.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+ur3 = _ur3_helpers()
+
+URDF_URI = "package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf"
+JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+FLANGE = "link_eef"               # the xArm7 flange (link7), z out of the flange
+TIP_OFFSET = 0.10                 # suction cup: tip 0.10 m along the flange z
+
+WALL_Y = 0.50                     # the back wall's face; the robot's base plate is on it
+BASE_POSITION = (0.0, WALL_Y, 1.35)
+BASE_RPY_DEG = (90.0, 0.0, 0.0)   # roll 90: the base z axis (joint 1) points along world -Y, at the operator
+# Reference posture the null-space pull keeps the arm near (found by a seeded search over
+# postures with joint 1 at +-90 deg: the one with the widest margin to the joint limits)
+REFERENCE_DEG = (-90.0, 70.0, 49.0, 147.0, -72.0, 19.0, 0.0)
+BENCH_MIN, BENCH_MAX = (-0.70, -0.30, 0.00), (0.70, WALL_Y, 0.80)
+BENCH_TOP = BENCH_MAX[2]
+STATIONS = {                      # name -> (box min, box max); working point = top centre
+    "tray_in": ((-0.50, 0.02, BENCH_TOP), (-0.30, 0.18, 0.86)),
+    "tester": ((-0.08, -0.20, BENCH_TOP), (0.08, -0.04, 0.90)),
+    "tray_out": ((0.30, 0.02, BENCH_TOP), (0.50, 0.18, 0.86)),
+}
+APPROACH_HEIGHT = 0.10
+HOME_TIP = (0.0, -0.05, 1.15)     # tip of the home pose, between the stations, well above them
+TOOL_DOWN = np.array([0.0, 0.0, -1.0])
+
+# (label, station or None = home, above?, time s)
+CYCLE = (
+    ("home", None, False, 0.0),
+    ("in_above", "tray_in", True, 1.2),
+    ("in_pick", "tray_in", False, 1.8),
+    ("in_pick_end", "tray_in", False, 2.3),
+    ("in_retreat", "tray_in", True, 2.9),
+    ("test_above", "tester", True, 4.1),
+    ("test_place", "tester", False, 4.7),
+    ("test_place_end", "tester", False, 5.1),
+    ("test_wait", "tester", True, 5.7),
+    ("test_wait_end", "tester", True, 7.9),
+    ("test_pick", "tester", False, 8.5),
+    ("test_pick_end", "tester", False, 8.9),
+    ("test_retreat", "tester", True, 9.5),
+    ("out_above", "tray_out", True, 10.7),
+    ("out_place", "tray_out", False, 11.3),
+    ("out_place_end", "tray_out", False, 11.7),
+    ("out_retreat", "tray_out", True, 12.3),
+)
+PERIOD = 14.0                     # out_retreat -> home takes the last 1.7 s
+MAX_JOINT_SPEED_DEG = 180.0       # xArm7 joint speed limit
+
+GRID_MARGIN = 0.4                 # l_v: the importance reaches 0.4 m from the robot
+GRID_ROUND = 0.05
+POS_TOL = 1e-3
+AXIS_TOL_DEG = 1.0
+BEGIN_MARK = "# BEGIN WAYPOINTS (generated by make_waypoints.py)"
+END_MARK = "# END WAYPOINTS"
+
+
+def urdf_path() -> Path:
+    return resolve_uri(URDF_URI, CELL_DIR)
+
+
+def tip_target(label: str) -> np.ndarray:
+    _, station, above, _ = next(c for c in CYCLE if c[0] == label)
+    if station is None:
+        return np.array(HOME_TIP, float)
+    lo, hi = (np.array(v, float) for v in STATIONS[station])
+    p = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+    return p + [0.0, 0.0, APPROACH_HEIGHT] if above else p
+
+
+def solve_ik(chain, T_base, target, seed, reference, iters=1500, null_gain=0.1):
+    """Tip at ``target`` (m), cup axis down; the null space pulls towards ``reference`` (rad).
+    Returns (q rad, tip error m, axis error deg)."""
+    lim = chain.limits
+    q = np.array(seed, float)
+    for _ in range(iters):
+        T, axes = chain.fk(q, T_base)
+        tip, a = ur3.tip_and_axis(T, TIP_OFFSET)
+        e = np.concatenate([target - tip, np.cross(a, TOOL_DOWN)])
+        J = np.zeros((6, len(q)))
+        for i, (o, z) in enumerate(axes):
+            J[:3, i] = np.cross(z, tip - o)
+            J[3:, i] = z
+        pinv = J.T @ np.linalg.inv(J @ J.T + 1e-4 * np.eye(6))
+        dq = pinv @ e + (np.eye(len(q)) - pinv @ J) @ (null_gain * (reference - q))
+        step = np.abs(dq).max()
+        if step > 0.1:           # small steps keep the solution on the seed's branch
+            dq *= 0.1 / step
+        q = np.clip(q + dq, lim[:, 0], lim[:, 1])
+    T, _ = chain.fk(q, T_base)
+    tip, a = ur3.tip_and_axis(T, TIP_OFFSET)
+    return q, float(np.linalg.norm(tip - target)), ur3.axis_error_deg(a, TOOL_DOWN)
+
+
+def solve_cycle(urdf):
+    chain = ur3.Chain(urdf, JOINTS, FLANGE)
+    T_base = ur3.base_transform(BASE_POSITION, BASE_RPY_DEG)
+    reference = np.radians(REFERENCE_DEG)
+    q = reference.copy()
+    out = []
+    for label, *_ in CYCLE:
+        q, *_ = solve_ik(chain, T_base, tip_target(label), q, reference)
+        out.append(q.copy())
+    return chain, T_base, np.radians(np.round(np.degrees(out), 4))
+
+
+def fk_tip(urdf, q, T_base):
+    """Tip and cup axis through yourdfpy's own FK (independent of ``Chain``)."""
+    cfg = np.zeros(urdf.num_actuated_joints)
+    for name, v in zip(JOINTS, q):
+        cfg[urdf.actuated_joint_names.index(name)] = v
+    urdf.update_cfg(cfg)
+    T = T_base @ urdf.get_transform(FLANGE, urdf.base_link)
+    return T[:3, 3] + TIP_OFFSET * T[:3, 2], T[:3, 2]
+
+
+def check_waypoints(cell_path=CELL_FILE):
+    """[(label, tip error m, axis error deg)] of the waypoints in a cell file (yourdfpy FK)."""
+    with open(cell_path, "rb") as fh:
+        robot = tomllib.load(fh)["robot"]
+    assert robot["urdf"] == URDF_URI and tuple(robot["joints"]) == JOINTS
+    urdf = load_urdf(urdf_path())
+    T_base = ur3.base_transform(robot["base_position"], robot["base_rpy_deg"])
+    out = []
+    for wp in robot["waypoints"]:
+        tip, axis = fk_tip(urdf, np.radians(wp["joints_deg"]), T_base)
+        out.append((wp["label"], float(np.linalg.norm(tip - tip_target(wp["label"]))), ur3.axis_error_deg(axis, TOOL_DOWN)))
+    return out
+
+
+def waypoint_block(qs) -> str:
+    lines = [BEGIN_MARK, "# Tool tip targets (world, m) live in make_waypoints.py; cup axis = world -Z at all of them."]
+    for (label, station, above, t), q in zip(CYCLE, qs):
+        tip = tip_target(label)
+        where = "home" if station is None else (f"{APPROACH_HEIGHT:.2f} m above {station}" if above else f"at {station}")
+        lines += ["[[robot.waypoints]]", f'{f"label = {chr(34)}{label}{chr(34)}":<26}# tip {where}, '
+                  f"({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f})",
+                  f"{f'time = {t:.2f}':<26}# s from the start of the cycle",
+                  "joints_deg = [" + ", ".join(f"{v:9.4f}" for v in np.degrees(q)) + "]  # in the order of robot.joints"]
+    lines.append(END_MARK)
+    return "\n".join(lines)
+
+
+def swept_hazards(cell_path: Path, step: float = 0.05):
+    """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s."""
+    from camplace.cell.cellfile import load_cell
+
+    text = re.sub(r"(?m)^step = [0-9.]+", f"step = {step}", cell_path.read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "swept.toml"
+        path.write_text(text)
+        return load_cell(path).hazards
+
+
+def grid_bounds(points):
+    """Swept volume + GRID_MARGIN, rounded out to 0.05 m; z clipped at the bench top and y at
+    the wall (no importance inside either)."""
+    lo = np.floor((points.min(0) - GRID_MARGIN) / GRID_ROUND + 1e-9) * GRID_ROUND
+    hi = np.ceil((points.max(0) + GRID_MARGIN) / GRID_ROUND - 1e-9) * GRID_ROUND
+    lo[2] = max(lo[2], BENCH_TOP)
+    hi[1] = min(hi[1], WALL_Y)
+    return np.round(lo, 3), np.round(hi, 3)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--check", action="store_true", help="check only, write nothing")
+    args = ap.parse_args(argv)
+    urdf = load_urdf(urdf_path())
+    chain, T_base, qs = solve_cycle(urdf)
+    ok = True
+    print(f"{'label':<16}{'t/s':>6}  {'tip err mm':>10} {'axis err deg':>12}  joints_deg")
+    for (label, *_, t), q in zip(CYCLE, qs):
+        tip, axis = fk_tip(urdf, q, T_base)
+        pe = float(np.linalg.norm(tip - tip_target(label)))
+        ae = ur3.axis_error_deg(axis, TOOL_DOWN)
+        print(f"{label:<16}{t:6.2f}  {pe * 1e3:10.3f} {ae:12.4f}  {np.round(np.degrees(q), 1).tolist()}")
+        ok &= pe < POS_TOL and ae < AXIS_TOL_DEG
+    lim = chain.limits
+    margin = float(np.degrees(np.min(np.minimum(qs - lim[:, 0], lim[:, 1] - qs))))
+    steps = np.degrees(np.abs(np.diff(np.vstack([qs, qs[:1]]), axis=0)))
+    times = np.array([c[3] for c in CYCLE])
+    dur = np.diff(np.append(times, PERIOD))
+    # smooth point-to-point moves (zero velocity at each end) peak at 1.5x the mean speed
+    peak = float(np.max(1.5 * steps / dur[:, None]))
+    print(f"joint-limit margin {margin:.1f} deg; largest joint step {steps.max():.1f} deg; "
+          f"peak joint speed {peak:.0f} deg/s (xArm7: {MAX_JOINT_SPEED_DEG:.0f} deg/s)")
+    ok &= margin >= 0.0 and steps.max() < 180 and peak <= MAX_JOINT_SPEED_DEG
+    if not ok:
+        print("CHECK FAILED (IK)")
+        return 1
+    block = waypoint_block(qs)
+    if args.check:
+        # The checks above are of the solved poses; they hold for the file only if it holds them.
+        m = re.search(re.escape(BEGIN_MARK) + r".*?" + re.escape(END_MARK), CELL_FILE.read_text(), re.S)
+        if m is None or m.group(0) != block:
+            print(f"MISMATCH the waypoint block of {CELL_FILE.name} is not what the script solves; run it without --check")
+            return 1
+        print(f"the waypoint block of {CELL_FILE.name} is the solved one")
+    else:
+        ur3.write_block(CELL_FILE, block, BEGIN_MARK, END_MARK)
+        print(f"wrote waypoints into {CELL_FILE.name}")
+    for label, err, ae in check_waypoints(CELL_FILE):
+        if not (err < POS_TOL and ae < AXIS_TOL_DEG):
+            print(f"CHECK FAILED {CELL_FILE.name} waypoint {label}: tip error {err * 1e3:.3f} mm, axis {ae:.4f} deg")
+            return 1
+    print(f"re-read check passed: {CELL_FILE.name}'s waypoints through yourdfpy's FK")
+    bodies = swept_hazards(CELL_FILE)
+    pts = np.concatenate([b.vertices.reshape(-1, 3) for b in bodies])
+    lo, hi = grid_bounds(pts)
+    print(f"swept volume: {np.round(pts.min(0), 3).tolist()} .. {np.round(pts.max(0), 3).tolist()}; "
+          f"grid rule: {lo.tolist()} .. {hi.tolist()}")
+    with open(CELL_FILE, "rb") as fh:
+        cell = tomllib.load(fh)
+    g = cell["grid"]
+    if not (np.allclose(g["min"], lo) and np.allclose(g["max"], hi)):
+        print(f"MISMATCH [grid] should be min = {lo.tolist()}, max = {hi.tolist()}")
+        ok = False
+    shape = np.round((np.array(g["max"]) - g["min"]) / g["voxel_size"]).astype(int)
+    print(f"grid {shape.tolist()} voxels of {g['voxel_size']} m")
+    total = 0
+    for mv in cell["mount_volumes"]:
+        n, per = ur3.candidate_count(mv["min"], mv["max"], mv["spacing"])
+        total += n
+        d = min(float(ur3.box_distance(b.vertices.reshape(-1, 3), mv["min"], mv["max"]).min()) for b in bodies)
+        inside = bool(np.all(np.array(mv["max"]) >= lo) and np.all(np.array(mv["min"]) <= hi))
+        print(f"mount volume {mv['name']}: {per} = {n} candidates; robot+tool >= {d:.3f} m away; "
+              f"overlaps the grid: {inside}")
+        ok &= d >= 0.10 and not inside          # cameras hang outside the importance grid
+    print(f"{total} candidates")
+    moving = [b for b in bodies if b.name not in ("link_base", "link1")]      # link_base sits on the wall plate
+    d_wall = min(float(WALL_Y - b.vertices[..., 1].max()) for b in moving)
+    print(f"clearance wall: moving links >= {d_wall:.3f} m")
+    ok &= d_wall >= 0.02
+    links = [b for b in moving if b.name != "suction_cup"]
+    for name, (bmin, bmax) in list(STATIONS.items()) + [("bench", (BENCH_MIN, BENCH_MAX))]:
+        d = min(float(ur3.box_distance(b.vertices.reshape(-1, 3), bmin, bmax).min()) for b in links)
+        print(f"clearance {name}: links >= {d:.3f} m (the cup touches the stations)")
+        ok &= d >= 0.02
+    print("OK" if ok else "CHECK FAILED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
