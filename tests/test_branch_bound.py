@@ -36,7 +36,7 @@ def test_optimum_equals_brute_force(seed):
     pairs = pair_table(seen, weights) if seed % 2 else None
     for k in (1, 2, 3, 4):
         truth = _brute(seen, weights, k)
-        out = least_unseen(seen, weights, k, pairs=pairs, time_limit=60.0)
+        out = least_unseen(seen, weights, k, pairs=pairs, time_limit=60.0, best_first=seed % 4 >= 2)
         assert out.proven and out.stop == "optimal"
         assert len(out.rows) == k == len(set(out.rows))
         # the set it names leaves the weight it says, and that is the optimum
@@ -51,7 +51,7 @@ def test_stopped_search_gives_a_valid_lower_bound(seed):
     k = 4
     truth = _brute(seen, weights, k)
     for limit in (1, 3, 10):
-        out = least_unseen(seen, weights, k, node_limit=limit)
+        out = least_unseen(seen, weights, k, node_limit=limit, best_first=limit == 3)
         # the bound never passes the optimum and the incumbent is a real set no better than it
         assert out.lower <= truth * (1 + 1e-9) + 1e-12
         assert out.unseen >= truth * (1 - 1e-12)

@@ -127,7 +127,13 @@ def test_bounds_are_upper_bounds(seed):
             assert sb >= opt - TOL
             assert sb >= m.coverage(sel) - TOL
             v, kind = mc.upper_bound(m, sel, k)
-            assert kind in ("submodular", "lp") and v >= opt - TOL and v <= sb + TOL
+            assert kind in ("submodular", "lp", "branch and bound", "optimal over its candidates")
+            assert v >= opt - TOL and v <= sb + TOL
+            if kind == "optimal over its candidates":
+                assert v == pytest.approx(opt, abs=TOL)
+            # a search stopped at once still gives a bound
+            v0, _ = mc.upper_bound(m, sel, k, use_lp=False, time_limit=0.0)
+            assert opt - TOL <= v0 <= sb + TOL
         lp = mc.lp_bound(m, k)
         assert lp >= opt - TOL and lp <= 1.0
         assert g.upper_bound is not None and g.upper_bound >= opt - TOL
@@ -244,8 +250,11 @@ def test_imports_without_highspy():
         m = CoverageMatrix(CandidatePoses(np.arange(3), (0, 1, 2), ("t",) * 3), seen,
                            np.ones(3), 3.0, np.arange(3))
         assert mc.greedy(m, 2).chosen == (0, 1)
-        assert mc.upper_bound(m, (), 1)[1] == "submodular"
-        for call in (lambda: mc.exact(m, 2), lambda: mc.lp_bound(m, 2)):
+        # one camera: every row scored; the branch and bound needs no solver
+        assert mc.upper_bound(m, (), 1) == (1 / 3, "optimal over its candidates")
+        e = mc.exact(m, 2)
+        assert e.proven_optimal and e.coverage == 2 / 3
+        for call in (lambda: mc.exact(m, 2, redundancy=2), lambda: mc.lp_bound(m, 2)):
             try:
                 call()
             except CellError as e:
@@ -265,10 +274,17 @@ def test_programmes_that_would_not_fit_the_memory_limit_are_refused_or_skipped()
     need = mc.model_bytes(m)
     assert need == (int(m.seen.sum()) + 2 * 30 + 10) * mc.HIGHS_BYTES_PER_ENTRY
     with pytest.raises(CellError, match="max-coverage programme of 10 candidates x 30 importance groups"):
-        mc.exact(m, 2, memory_limit_bytes=need - 1)
+        mc.exact(m, 2, redundancy=2, memory_limit_bytes=need - 1)
+    # the branch and bound (r = 1) checks its own estimate before it starts
+    search = mc.engine_bytes(10, 30, 2)
+    assert search == 3 * 300 + 8 * 100 + 16 * 300 + 2 * 10 * (90 + 30)
+    with pytest.raises(CellError, match="exact search over 10 candidates x 30 importance groups for 2 cameras"):
+        mc.exact(m, 2, memory_limit_bytes=search - 1)
+    assert mc.exact(m, 2, memory_limit_bytes=search).coverage == pytest.approx(brute(m, 2), abs=TOL)
     # The bound falls back to the submodular one instead of failing; with room, the LP may win.
-    value, kind = mc.upper_bound(m, [0], 2, memory_limit_bytes=need - 1)
+    value, kind = mc.upper_bound(m, [0], 2, memory_limit_bytes=min(need, search) - 1)
     assert kind == "submodular" and value == pytest.approx(mc.submodular_bound(m, [0], 2))
-    assert mc.exact(m, 2, memory_limit_bytes=need).coverage == pytest.approx(brute(m, 2), abs=TOL)
-    count, sel, proof = mc.min_cameras(m, 0.99, 6, memory_limit_bytes=need - 1)
+    # min cameras without room for the search: local search's count, said to be unproven
+    count, sel, proof = mc.min_cameras(m, 0.99, 6, memory_limit_bytes=search - 1)
     assert sel.coverage >= 0.99 - 1e-9 or count is None
+    assert "not proven" in proof and "exact search over 10 candidates" in proof

@@ -34,12 +34,20 @@ def _bound_entry(value, kind, coverage, over, seconds) -> dict:
     return {"value": value, "kind": kind, "within_pct": within, "over": over, "seconds": seconds}
 
 
-def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True, memory_limit_bytes=None) -> dict:
-    """upper_bound (over the rows of ``m``), single-failure and redundant coverage of ``rows``."""
+def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True, memory_limit_bytes=None,
+                   time_limit=5.0, known=None) -> dict:
+    """upper_bound (over the rows of ``m``), single-failure and redundant coverage of ``rows``.
+
+    ``known``: (bound, proven) the optimizer already has (the exact search's); otherwise
+    :func:`camplace.selection.maxcover.upper_bound` with ``time_limit`` s for its search."""
     mc = maxcover
     t0 = time.perf_counter()
     cov = m.coverage(rows)
-    value, kind = mc.upper_bound(m, list(rows), k, use_lp=use_lp, memory_limit_bytes=memory_limit_bytes)
+    if known is not None:
+        value, kind = known[0], "optimal over its candidates" if known[1] else "branch and bound"
+    else:
+        value, kind = mc.upper_bound(m, list(rows), k, use_lp=use_lp, memory_limit_bytes=memory_limit_bytes,
+                                     time_limit=time_limit)
     out = {"upper_bound": _bound_entry(value, kind, cov, over, time.perf_counter() - t0),
            "single_failure_coverage": float(mc.single_failure_coverage(m, list(rows))),
            "matrix": {"rows": int(m.size[0]), "groups": int(m.size[1])}}

@@ -27,6 +27,7 @@ Ties are broken by the lowest rows (stable sorts), so the result is deterministi
 
 from __future__ import annotations
 
+import heapq
 import time
 from dataclasses import dataclass
 
@@ -109,7 +110,7 @@ def unseen_weight(seen: np.ndarray, weights: np.ndarray, rows) -> float:
 
 def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_limit: float = 60.0,
                  tolerance: float = 0.0, pairs: np.ndarray | None = None, tick=None,
-                 node_limit: int | None = None) -> Search:
+                 node_limit: int | None = None, best_first: bool = False) -> Search:
     """The ``k`` rows of ``seen`` (N, G bool) that leave the least ``weights`` (G,) unseen.
 
     ``start``: rows of a known good set (the incumbent; padded to ``k`` rows). ``tolerance``:
@@ -118,7 +119,8 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
     of the same matrix, if computed (it settles two-row problems at the root and caps gains). ``tick()`` is
     called between nodes and may raise to cancel (the exception propagates). Stops at
     ``time_limit`` seconds or ``node_limit`` expanded nodes with the best set found and a
-    proven lower bound.
+    proven lower bound. ``best_first``: expand the open node of least bound first (the lower
+    bound of a stopped search rises fastest), instead of depth first (good sets found soonest).
     """
     t0 = time.perf_counter()
     seen = np.ascontiguousarray(seen, bool)
@@ -141,7 +143,9 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
     seen_t = np.ascontiguousarray(seen.T)
     # Stack entries: (bound, chosen rows, allowed mask, unseen mask of the chosen rows, cap
     # vector: cap[y] >= the gain of row y after the chosen rows, from the pair table, or None).
-    stack = [(0.0, (), np.ones(n, bool), np.ones(g, bool), None)]
+    root = (0.0, (), np.ones(n, bool), np.ones(g, bool), None)
+    stack = [(0.0, 0, root)] if best_first else [root]
+    seq = 0
     nodes = 0
     stop = "optimal"
     open_bound = None
@@ -152,7 +156,7 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
             break
         if tick is not None:
             tick()
-        bound, chosen, allowed, residual, cap = stack.pop()
+        bound, chosen, allowed, residual, cap = heapq.heappop(stack)[2] if best_first else stack.pop()
         if bound >= best - tolerance:
             continue
         nodes += 1
@@ -256,7 +260,12 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
             child_residual = residual.copy()
             child_residual[cols[seen[r, cols]]] = False
             children.append((child_bound, chosen + (r,), child_allowed, child_residual, child_cap))
-        stack.extend(reversed(children))
+        if best_first:
+            for child in children:
+                seq += 1
+                heapq.heappush(stack, (child[0], seq, child))
+        else:
+            stack.extend(reversed(children))
     seconds = time.perf_counter() - t0
     if stop == "time_limit" and open_bound is None:
         open_bound = min(e[0] for e in stack) if stack else best

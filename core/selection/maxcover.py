@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CellError
+from .branch import least_unseen, pair_table
+from .reduction import mapped_rows, reduce
 
 _MISSING_HIGHS = "the exact optimizer needs highspy (pip install highspy); choose another optimizer"
 _CHUNK_ELEMENTS = 1 << 23          # ~64 MB of float64 per chunk of rows in the products
@@ -59,6 +61,8 @@ class Selection:
     upper_bound: float | None = None
     evaluations: int = 0
     seconds: float = 0.0
+    #: What the exact search did (reduction sizes, nodes, stop), for plan.json; None otherwise.
+    report: dict | None = None
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -412,12 +416,212 @@ def _model(m, k, r, integer, time_limit, memory_limit_bytes=None):
     return highspy, h
 
 
-def exact(m, k, time_limit=120.0, redundancy=1, memory_limit_bytes=None) -> Selection:
-    """The max-coverage integer programme, solved by HiGHS (MIP gap 0, warm start from lazy
+def engine_bytes(n: int, g: int, k: int) -> int:
+    """Estimated peak bytes of :func:`exact` (r = 1) on an N x G matrix for ``k`` cameras,
+    beside the matrix itself: its transpose and the reduction's copies (bool), the pair table
+    (float64 N²), the float blocks of the gain products, and per search depth one child list of
+    at most N nodes, each with an allowed-row mask, a residual-group mask and a cap vector."""
+    return int(3 * n * g + 8 * n * n + 16 * min(1 << 23, n * g) + max(1, k) * n * (9 * n + g))
+
+
+def _check_engine_memory(m, k, memory_limit_bytes):
+    n, g = m.seen.shape
+    need = engine_bytes(n, g, k)
+    if memory_limit_bytes is not None and need > memory_limit_bytes:
+        raise CellError(f"the exact search over {n} candidates x {g} importance groups for {k} cameras needs about "
+                        f"{need / 1e9:.1f} GB, above the {memory_limit_bytes / 1e9:.1f} GB left for it; lower "
+                        "planner max_rows, choose local-search, or raise planner.memory_limit_gb")
+
+
+def _ticker(progress, stage, limit):
+    """A tick for the branch and bound: reports elapsed seconds of ``limit`` every 0.2 s (the
+    progress callback may raise Cancelled)."""
+    if progress is None:
+        return None
+    t0 = time.perf_counter()
+    last = [0.0]
+
+    def tick():
+        now = time.perf_counter()
+        if now - last[0] >= 0.2:
+            last[0] = now
+            progress(stage, int(now - t0), max(1, int(limit)))
+    return tick
+
+
+def disjoint_bound(m, k) -> float:
+    """A lower bound on the weight any ``k`` rows of ``m`` leave unseen, from groups no two of
+    which one row sees: k rows see at most k of them, so at least all but the k heaviest stay
+    unseen. The groups are taken greedily, fewest seers first (then heaviest, then lowest)."""
+    w = np.asarray(m.weights, np.float64)
+    n, g = m.seen.shape
+    if g <= k:
+        return 0.0
+    seers = m.seen.sum(axis=0, dtype=np.int64)
+    order = np.lexsort((np.arange(g), -w, seers))
+    used = np.zeros(n, bool)
+    picked = []
+    seen_t = m.seen.T
+    for j in order:
+        if seers[j] == 0:
+            continue
+        if seers[j] > n - used.sum():
+            break
+        col = seen_t[j]
+        if not (col & used).any():
+            used |= col
+            picked.append(w[j])
+    if len(picked) <= k:
+        return 0.0
+    picked = np.sort(np.asarray(picked))
+    return float(picked[:len(picked) - k].sum())
+
+
+#: A pair table is computed for a restricted instance when N² x groups stays below this
+#: (about a second of BLAS on these machines).
+_PAIR_TABLE_WORK = 4e10
+
+
+def _generated(m, k, start, time_limit, progress=None, stage="exact search", best_first=False) -> tuple:
+    """The best ``k`` rows of ``m`` by constraint generation over the groups.
+
+    Any set leaves at least as much unseen over all groups as over a subset C of them, so the
+    least unseen weight over C (the branch and bound on the reduced instance restricted to C)
+    is a lower bound on the optimum. C starts as the groups ``start`` leaves unseen; while the
+    best set T over C misses groups outside C, those join C and the search runs again (the
+    bound only rises). When T misses nothing outside C, T is optimal. ``best_first``: the
+    searches expand the least bound first (for a bound within a time limit; depth first finds
+    good sets sooner, for a proof). Returns ``(rows, coverage, upper bound, proven, report)``:
+    rows of ``m``, fractions of ``m.total``."""
+    t0 = time.perf_counter()
+    n, g = m.seen.shape
+    w = np.asarray(m.weights, np.float64)
+    live = float(w.sum())
+    tolerance = 1e-12 * max(m.total, 0.0)
+    best = tuple(sorted(_padded_rows(start, k, n)))
+    best_unseen = float(w[~m.seen[list(best)].any(axis=0)].sum())
+    # groups no row sees stay unseen whatever is chosen (the reduction drops them)
+    never = float(w[~m.seen.any(axis=0)].sum())
+    lower = max(never, disjoint_bound(m, k) * (1 - 1e-12))
+    in_c = ~m.seen[list(best)].any(axis=0)
+    rounds, nodes, stop, last = 0, 0, "optimal", {}
+    proven = best_unseen - never <= tolerance
+    tick = _ticker(progress, stage, time_limit)
+    while not proven:
+        left = time_limit - (time.perf_counter() - t0)
+        if left <= 0:
+            stop = "time_limit"
+            break
+        rounds += 1
+        cols = np.flatnonzero(in_c)
+        red = reduce(m.seen[:, cols], w[cols], k)
+        k_red = min(k, len(red.rows))
+        table = None
+        if k_red >= 2 and red.seen.shape[1] and len(red.rows) ** 2 * red.seen.shape[1] <= _PAIR_TABLE_WORK:
+            table = pair_table(red.seen, red.weights)
+        out = least_unseen(red.seen, red.weights, k_red, start=mapped_rows(red, best),
+                           time_limit=max(0.0, time_limit - (time.perf_counter() - t0)), tolerance=tolerance,
+                           pairs=table, tick=tick, best_first=best_first)
+        nodes += out.nodes
+        last = red.report()
+        lower = max(lower, out.lower + never)
+        rows = tuple(sorted(_padded_rows([int(red.rows[i]) for i in out.rows], k, n)))
+        missed = ~m.seen[list(rows)].any(axis=0)
+        unseen = float(w[missed].sum())
+        if unseen < best_unseen:
+            best, best_unseen = rows, unseen
+        if not out.proven:
+            stop = out.stop
+            break
+        grow = missed & ~in_c
+        if not grow.any():
+            proven = True      # T is optimal over C (to the tolerance) and misses nothing outside it
+            break
+        in_c |= grow
+    coverage = m.coverage(best)
+    upper = (live - lower) / m.total if m.total > 0 else 0.0
+    upper = min(1.0, max(coverage, upper * (1 + 1e-12)))
+    if proven:
+        upper = coverage
+    report = {"method": "branch and bound (least unseen weight) with constraint generation over the groups",
+              "rows_before": int(n), "groups_before": int(g), "rows_after": last.get("rows_after"),
+              "groups_after": last.get("groups_after"), "dominated_rows": last.get("dominated_rows"),
+              "rounds": rounds, "nodes": int(nodes), "stop": "optimal" if proven else stop,
+              "seconds": time.perf_counter() - t0}
+    return best, coverage, upper, proven, report
+
+
+def exact(m, k, time_limit=120.0, redundancy=1, memory_limit_bytes=None, progress=None) -> Selection:
+    """The best ``k`` rows, proven: for r = 1 the branch and bound of :mod:`camplace.selection.branch`
+    on the reduced instance, started from lazy greedy + local search; for r >= 2 the integer
+    programme (HiGHS). On the time limit the best set found comes back with status
+    ``"time_limit"`` and a proven ``upper_bound``."""
+    r = _check_redundancy(redundancy)
+    if r >= 2:
+        return _exact_highs(m, k, time_limit, r, memory_limit_bytes)
+    t0 = time.perf_counter()
+    n, g = m.seen.shape
+    k = max(0, min(int(k), n))
+    if k == 0 or g == 0 or m.total <= 0:
+        rows = tuple(range(k))
+        cov = m.coverage(rows) if rows else 0.0
+        return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov, seconds=time.perf_counter() - t0)
+    if k == 1:
+        rows, cov = _best_single(m)
+        return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov, evaluations=n,
+                         seconds=time.perf_counter() - t0, report={"method": "every candidate scored (one camera)",
+                                                                   "rows_before": n, "groups_before": g})
+    _check_engine_memory(m, k, memory_limit_bytes)
+    warm = lazy_greedy(m, k, target=2.0)
+    start = _padded_rows(warm.chosen, k, n)
+    ls = local_search(m, start) if k < n else warm
+    rows, cov, upper, proven, rep = _generated(m, k, ls.chosen, time_limit - (time.perf_counter() - t0), progress)
+    if cov < ls.coverage:                     # never worse than the start (the search is exact)
+        rows, cov = tuple(sorted(ls.chosen)), ls.coverage
+    rep["start"] = {"lazy_greedy": warm.coverage, "local_search": ls.coverage}
+    return Selection(rows, cov, "optimal" if proven else "time_limit", proven_optimal=proven, upper_bound=upper,
+                     evaluations=warm.evaluations + ls.evaluations, seconds=time.perf_counter() - t0, report=rep)
+
+
+def _best_single(m) -> tuple:
+    """((row,), coverage) of the single row seeing the most weight (exact float64 sums; ties:
+    the lowest row) — every row scored, so proven."""
+    gains = _matvec(m.seen, np.asarray(m.weights, np.float64))
+    best = int(np.argmax(gains))
+    return (best,), m.coverage([best])
+
+
+def _padded_rows(rows, k, n) -> list:
+    out = list(dict.fromkeys(int(r) for r in rows))[:k]
+    for i in range(n):
+        if len(out) >= k:
+            break
+        if i not in out:
+            out.append(i)
+    return out
+
+
+def search_bound(m, selection, k, time_limit=5.0, memory_limit_bytes=None, progress=None) -> tuple:
+    """(upper bound on the best ``k``-row coverage of ``m``, proven, report): the branch and
+    bound stopped at ``time_limit`` s, started from ``selection``; one row is exhaustive."""
+    k = max(0, min(int(k), m.seen.shape[0]))
+    if k == 0 or m.total <= 0 or m.seen.shape[1] == 0:
+        cov = m.coverage(list(selection)[:k]) if k else 0.0
+        return cov, True, {}
+    _check_engine_memory(m, k, memory_limit_bytes)
+    # the pair table pays for a search that runs to the end, not for a few seconds' bound
+    if k == 1:
+        rows, cov = _best_single(m)
+        return cov, True, {"method": "every candidate scored (one camera)"}
+    _, _, upper, proven, rep = _generated(m, k, selection, time_limit, progress, "upper bound", best_first=True)
+    return upper, proven, rep
+
+
+def _exact_highs(m, k, time_limit, r, memory_limit_bytes) -> Selection:
+    """The max-coverage integer programme (r >= 2), solved by HiGHS (MIP gap 0, warm start from lazy
     greedy). On the time limit the best incumbent comes back with status ``"time_limit"`` and
     the solver's dual bound as ``upper_bound``."""
     t0 = time.perf_counter()
-    r = _check_redundancy(redundancy)
     n, g = m.seen.shape
     k = max(0, min(int(k), n))
     highspy, _ = _highs()          # fail early, with the CellError, when highspy is missing
@@ -499,98 +703,108 @@ def submodular_bound(m, selection, k) -> float:
     return min(1.0, value + float(top.sum()) * (1 + 1e-12))
 
 
-def upper_bound(m, selection, k, use_lp=True, memory_limit_bytes=None) -> tuple:
-    """(value, "submodular" | "lp"): the tighter of the two bounds on the best ``k``-camera
-    coverage. Without highspy, or when the LP would not fit ``memory_limit_bytes``, the LP is
-    skipped."""
-    sub = submodular_bound(m, selection, k)
-    if use_lp:
+def upper_bound(m, selection, k, use_lp=True, memory_limit_bytes=None, time_limit=5.0) -> tuple:
+    """(value, kind): the tightest of the bounds on the best ``k``-camera coverage (r = 1) —
+    the submodular one around ``selection``, the branch and bound's (every row for one camera;
+    else the constraint-generation search stopped at ``time_limit`` s, kind "branch and bound",
+    "optimal over its candidates" when it proved the optimum) and, with ``use_lp``, the LP
+    relaxation where it fits ``memory_limit_bytes`` (skipped without highspy)."""
+    best = (submodular_bound(m, selection, k), "submodular")
+    try:
+        value, proven, _ = search_bound(m, selection, k, time_limit=time_limit, memory_limit_bytes=memory_limit_bytes)
+    except CellError:
+        value, proven = None, False
+    if value is not None and value <= best[0]:
+        best = (value, "optimal over its candidates" if proven else "branch and bound")
+    if use_lp and best[1] != "optimal over its candidates":
         try:
             lp = lp_bound(m, k, memory_limit_bytes=memory_limit_bytes)
         except CellError:
-            return sub, "submodular"
-        if lp < sub:
-            return lp, "lp"
-    return sub, "submodular"
+            lp = None
+        if lp is not None and lp < best[0]:
+            best = (lp, "lp")
+    return best
 
 
 # ----------------------------------------------------------------------------- fewest cameras
 
-def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None) -> tuple:
+def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None, progress=None) -> tuple:
     """Fewest cameras (r = 1) reaching ``target`` coverage, at most ``k_max``.
 
-    Returns ``(count or None, Selection, proof)``. Greedy gives a count that suffices; the
-    bounds (submodular, LP, then the exact programme for the counts in between) show that one
-    fewer cannot. ``count`` is None when no ``k <= k_max`` reaches the target (proven when the
-    bound at ``k_max`` is below it) — the Selection is then the best one found at ``k_max``.
+    Returns ``(count or None, Selection, proof)``. For each count from 1 up, lazy greedy and
+    then local search from it; the first count whose set reaches the target is the candidate
+    answer. Then the exact search (:func:`exact`'s branch and bound) at one camera fewer: if it
+    finds a set reaching the target that count is the answer and the one below is tried in
+    turn; if its proven bound stays below the target, fewer cameras cannot (coverage never
+    falls with a camera added). When no count up to ``k_max`` reaches the target by search,
+    the exact search at ``k_max`` decides. ``proof`` says which count was ruled out and by what
+    bound, or which count could not be ruled out within ``time_limit`` and how far its bound is.
     """
     t0 = time.perf_counter()
     n = m.seen.shape[0]
     k_max = max(0, min(int(k_max), n))
-    deadline = t0 + float(time_limit)
-
-    def left():
-        return max(1.0, deadline - time.perf_counter())
-
-    def bound(k):
-        if k <= 0:
-            return 0.0, "no camera sees nothing"
-        sub = submodular_bound(m, (), k)
-        try:
-            lp = lp_bound(m, k, time_limit=left(), memory_limit_bytes=memory_limit_bytes)
-        except CellError:
-            return sub, "submodular bound"
-        return (lp, "LP bound") if lp < sub else (sub, "submodular bound")
-
     if target <= _REACH:
         return 0, Selection((), 0.0, "optimal", proven_optimal=True), "no camera is needed"
-    g = lazy_greedy(m, k_max, target=target)
-    reached = g.coverage >= target - _REACH
-    top = len(g.chosen) if reached else k_max
-    # Smallest k whose bound reaches the target: fewer than that provably cannot.
-    proofs = []
-    k = 1
-    best = g
-    while k <= top:
-        val, how = bound(k)
-        if val >= target - _REACH:
+
+    def left():
+        return max(0.0, time_limit - (time.perf_counter() - t0))
+
+    def exact_at(k):
+        if k == 1:
+            rows, cov = _best_single(m)
+            return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov)
+        _check_engine_memory(m, k, memory_limit_bytes)
+        start = searched[k].chosen if k in searched else _padded_rows(greedy_all.chosen[:k], k, n)
+        rows, cov, upper, proven, rep = _generated(m, k, start, left(), progress, f"exact search, {k} cameras")
+        return Selection(rows, cov, "optimal" if proven else "time_limit", proven_optimal=proven,
+                         upper_bound=upper, report=rep)
+
+    greedy_all = lazy_greedy(m, k_max, target=2.0)
+    searched = {}
+    count = None
+    for k in range(1, k_max + 1):
+        prefix = _padded_rows(greedy_all.chosen[:k], k, n)
+        sel = local_search(m, prefix) if k < n else Selection(tuple(prefix), m.coverage(prefix), "lazy-greedy")
+        searched[k] = sel
+        if sel.coverage >= target - _REACH:
+            count = k
             break
-        proofs.append((k, val, how))
-        k += 1
-    # k..top-1 (or top when greedy did not reach): settle with the exact programme.
-    while k <= top:
-        if reached and k == len(g.chosen):
-            proof = f"greedy reaches {g.coverage:.6f} with {k} cameras"
-            if proofs:
-                pk, pv, ph = proofs[-1]
-                proof += f"; {pk} cameras cannot: their optimum is <= {pv:.6f} ({ph})"
-            return k, g, proof
+    if count is None:
         try:
-            e = exact(m, k, time_limit=left(), memory_limit_bytes=memory_limit_bytes)
-        except CellError:
-            break
+            e = exact_at(k_max) if k_max >= 1 else Selection((), 0.0, "optimal", proven_optimal=True, upper_bound=0.0)
+        except CellError as exc:
+            best = searched.get(k_max, greedy_all)
+            return None, best, (f"no selection of at most {k_max} cameras reaching {target:.6f} was found; "
+                                f"not proven impossible: {exc}")
         if e.coverage >= target - _REACH:
-            proof = f"the exact optimizer reaches {e.coverage:.6f} with {k} cameras"
-            if proofs:
-                pk, pv, ph = proofs[-1]
-                proof += f"; {pk} cameras cannot: their optimum is <= {pv:.6f} ({ph})"
-            return k, e, proof
-        ub = e.coverage if e.proven_optimal else e.upper_bound
-        if ub is not None and ub < target - _REACH:
-            proofs.append((k, ub, "ILP optimum" if e.proven_optimal else "ILP bound"))
-            best = e
-            k += 1
+            count, searched[k_max] = k_max, e
+        elif e.upper_bound is not None and e.upper_bound < target - _REACH:
+            how = "the optimum" if e.proven_optimal else "a proven bound"
+            return None, e, (f"{k_max} cameras cannot reach {target:.6f}: {how} is {e.upper_bound:.6f} "
+                             f"(branch and bound)")
+        else:
+            return None, e, (f"no selection of at most {k_max} cameras reaching {target:.6f} was found; "
+                             f"not proven impossible within the time limit: the best {k_max} cameras found cover "
+                             f"{e.coverage:.6f}, the proven bound is {e.upper_bound:.6f}")
+    answer = searched[count]
+    how_found = "local search" if answer.report is None else "the exact search"
+    proof = f"{how_found} reaches {answer.coverage:.6f} with {count} cameras"
+    while count >= 2:
+        if left() <= 0:
+            return count, answer, proof + (f"; not proven minimal: {count - 1} cameras could not be ruled out "
+                                           "within the time limit")
+        try:
+            e = exact_at(count - 1)
+        except CellError as exc:
+            return count, answer, proof + f"; not proven minimal: {exc}"
+        if e.coverage >= target - _REACH:
+            count, answer = count - 1, e
+            proof = f"the exact search reaches {e.coverage:.6f} with {count} cameras"
             continue
-        break                                  # undecided within the time limit
-    if reached:
-        proof = (f"greedy reaches {g.coverage:.6f} with {len(g.chosen)} cameras; not proven "
-                 f"minimal: {k} cameras could not be ruled out within the time limit")
-        if proofs:
-            pk, pv, ph = proofs[-1]
-            proof += f" ({pk} cameras cannot: their optimum is <= {pv:.6f}, {ph})"
-        return len(g.chosen), g, proof
-    if proofs and proofs[-1][0] == k_max:
-        pk, pv, ph = proofs[-1]
-        return None, best, f"{k_max} cameras cannot: their optimum is <= {pv:.6f} ({ph})"
-    return None, best, (f"no selection of at most {k_max} cameras reaching {target:.6f} was found; "
-                        "not proven impossible within the time limit")
+        if e.upper_bound is not None and e.upper_bound < target - _REACH:
+            how = "their optimum" if e.proven_optimal else "a proven bound on their optimum"
+            return count, answer, proof + f"; {count - 1} cameras cannot: {how} is {e.upper_bound:.6f}"
+        return count, answer, proof + (f"; not proven minimal: {count - 1} cameras could not be ruled out within "
+                                       f"the time limit (best found {e.coverage:.6f}, bound {e.upper_bound:.6f}, "
+                                       f"{100 * (e.upper_bound - target):.4g} % above the target)")
+    return count, answer, proof + ("; fewer cannot: no camera sees nothing" if count == 1 else "")

@@ -124,13 +124,13 @@ class MatrixOptimizer(OptimizerOptions):
         highs_limit = prepared.cell.planner.memory_limit_gb * 1e9 / 2
         if self.min_cameras:
             count, sel, proof = mc.min_cameras(m, target, max_cameras, time_limit=self.time_limit,
-                                               memory_limit_bytes=highs_limit)
+                                               memory_limit_bytes=highs_limit, progress=progress)
             k = len(sel.chosen)
         else:
             # The camera count greedy stops at (the target), then the optimizer for that count.
             lazy = mc.lazy_greedy(m, max_cameras, target=target, redundancy=self.redundancy)
             k = len(lazy.chosen) if lazy.coverage >= target - 1e-12 else max_cameras
-            sel = self._solve(m, k, target, lazy, highs_limit)
+            sel = self._solve(m, k, target, lazy, highs_limit, progress)
         cameras = ordered_cameras(m, sel.chosen, weights)
         cov = m.coverage(sel.chosen)
         if cov >= target - 1e-12:
@@ -147,12 +147,19 @@ class MatrixOptimizer(OptimizerOptions):
                    "evaluations": int(sel.evaluations), "solve_seconds": float(sel.seconds), "matrix_seconds": t_matrix}
         if proof is not None:
             details["min_cameras"] = {"count": count, "target": target, "proof": proof}
+        if sel.report is not None:
+            details["exact_search"] = sel.report
         if self.bound and cameras:
             over = (f"every set of {len(sel.chosen)} of the {len(cands)} candidate poses of the pruned matrix "
                     f"({len(prepared.candidates)} positions x orientations, pruned by single-camera score, "
                     f"plus paper-greedy's picks)")
+            # The bound gets a tenth of what the plan spent on this stage so far (the matrix is most
+            # of a cold plan's time) unless the optimizer already proved one.
+            known = (sel.upper_bound, sel.proven_optimal) if sel.upper_bound is not None and sel.report is not None \
+                else None
+            budget = 0.1 * (time.perf_counter() - t0)
             details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy,
-                                          memory_limit_bytes=highs_limit))
+                                          memory_limit_bytes=highs_limit, time_limit=budget, known=known))
         return cameras, stop, details
 
 
@@ -246,7 +253,7 @@ class LazyGreedy(MatrixOptimizer):
             details.update(residual_bound(prepared, weights, cameras, [sets], over, self.redundancy))
         return cameras, stop, details
 
-    def _solve(self, m, k, target, lazy, highs_limit):
+    def _solve(self, m, k, target, lazy, highs_limit, progress=None):
         return lazy if len(lazy.chosen) <= k else maxcover.lazy_greedy(m, k, target=target, redundancy=self.redundancy)
 
 
@@ -255,7 +262,7 @@ class LocalSearch(MatrixOptimizer):
 
     name = "local-search"
 
-    def _solve(self, m, k, target, lazy, highs_limit):
+    def _solve(self, m, k, target, lazy, highs_limit, progress=None):
         start = maxcover.lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
         return maxcover.local_search(m, start.chosen, redundancy=self.redundancy)
 
@@ -265,17 +272,19 @@ class Anneal(MatrixOptimizer):
 
     name = "anneal"
 
-    def _solve(self, m, k, target, lazy, highs_limit):
+    def _solve(self, m, k, target, lazy, highs_limit, progress=None):
         start = maxcover.lazy_greedy(m, k, target=1.0, redundancy=self.redundancy)
         return maxcover.anneal(m, start.chosen, seed=self.seed, redundancy=self.redundancy)
 
 
 class Exact(MatrixOptimizer):
-    """``exact``: the integer programme (HiGHS) with a time limit; the stop reason says optimal
-    or the remaining gap."""
+    """``exact``: the best cameras over the candidate matrix, proven — branch and bound with
+    constraint generation (:func:`camplace.selection.maxcover.exact`; the integer programme in
+    HiGHS for redundancy >= 2) within the time limit; the stop reason says optimal or the
+    remaining gap."""
 
     name = "exact"
 
-    def _solve(self, m, k, target, lazy, highs_limit):
+    def _solve(self, m, k, target, lazy, highs_limit, progress=None):
         return maxcover.exact(m, k, time_limit=self.time_limit, redundancy=self.redundancy,
-                                 memory_limit_bytes=highs_limit)
+                              memory_limit_bytes=highs_limit, progress=progress)

@@ -1,0 +1,140 @@
+"""Reductions of a max-coverage instance that keep its optimum (for :mod:`camplace.selection.maxcover`).
+
+For the best ``k`` rows of a coverage matrix (r = 1) these change nothing:
+
+- **Groups no row sees** are unseen by every set: their weight is a constant (``merge_columns``
+  already leaves them out of the matrix; they stay in ``total``).
+- **Groups every row sees** are seen by every non-empty set: a constant too.
+- **Dominated rows.** If row a sees a subset of what row b sees, any set holding a is no worse
+  with a replaced by b (or, when b is already in it, by any other row): coverage is monotone.
+  So the optimum over the rows no other row dominates equals the optimum over all rows, as long
+  as at least ``k`` rows are kept. Of identical rows the lowest is kept.
+- **Identical columns** (once rows are gone, groups that were told apart only by a removed row)
+  are merged, their weights summed.
+
+The subset test runs in two passes: a float32 product on an evenly spaced sample of columns
+(exact integer counts, far below 2**24) screens the pairs, and the few that pass are checked on
+every column with packed bits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Columns of the screening sample (the product costs N² · this many multiply-adds).
+_SCREEN_COLUMNS = 1024
+#: Candidate (a, b) pairs checked on every column at a time.
+_VERIFY_BATCH = 4096
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """A reduced instance: ``seen`` (n, g) bool over the kept ``rows`` (indices into the
+    original matrix, ascending) and merged groups of ``weights``; ``dominator`` (N,) as
+    :func:`dominated_rows` gives it; ``seen_always`` is the weight
+    of the groups every row sees (seen by any non-empty set); ``rows_before``/``groups_before``
+    the original size, ``dominated`` the rows dropped as dominated and ``seconds`` the time."""
+
+    seen: np.ndarray
+    weights: np.ndarray
+    rows: np.ndarray
+    dominator: np.ndarray
+    seen_always: float
+    rows_before: int
+    groups_before: int
+    dominated: int
+    seconds: float
+
+    def report(self) -> dict:
+        """What plan.json says about the reduction."""
+        return {"rows_before": int(self.rows_before), "rows_after": int(len(self.rows)),
+                "groups_before": int(self.groups_before), "groups_after": int(self.seen.shape[1]),
+                "dominated_rows": int(self.dominated), "seconds": float(self.seconds)}
+
+
+def dominated_rows(seen: np.ndarray) -> np.ndarray:
+    """Int (N,): for each row whose seen set is contained in another row's (of identical rows
+    all but the lowest), a row that is not dominated and sees all it sees; -1 for the others.
+    Removing the dominated rows keeps every max-coverage optimum's value."""
+    t_n, g = seen.shape
+    out = np.full(t_n, -1, np.int64)
+    if t_n < 2 or g == 0:
+        return out
+    counts = seen.sum(axis=1, dtype=np.int64)
+    sample = np.unique(np.linspace(0, g - 1, min(g, _SCREEN_COLUMNS)).astype(np.int64))
+    s = seen[:, sample].astype(np.float32)
+    # misses[a, b] = sampled groups a sees and b does not; a can only be inside b where it is 0
+    misses = s @ (1.0 - s).T
+    cand = misses == 0
+    np.fill_diagonal(cand, False)
+    # a inside b needs |a| <= |b|; identical rows: only the lower one survives
+    cand &= counts[:, None] <= counts[None, :]
+    same = counts[:, None] == counts[None, :]
+    cand &= ~same | (np.arange(t_n)[:, None] > np.arange(t_n)[None, :])
+    a_idx, b_idx = np.nonzero(cand)
+    if len(a_idx) == 0:
+        return out
+    packed = np.packbits(seen, axis=1)
+    for start in range(0, len(a_idx), _VERIFY_BATCH):
+        a = a_idx[start:start + _VERIFY_BATCH]
+        b = b_idx[start:start + _VERIFY_BATCH]
+        inside = ~np.any(packed[a] & ~packed[b], axis=1)
+        for i, j in zip(a[inside], b[inside]):
+            if out[i] < 0:
+                out[i] = j
+    # the relation is transitive and never cyclic (a strictly smaller set, or an identical one
+    # of a lower row), so following it from a dropped row ends at a kept one
+    for i in np.flatnonzero(out >= 0):
+        j = out[i]
+        while out[j] >= 0:
+            j = out[j]
+        out[i] = j
+    return out
+
+
+def reduce(seen: np.ndarray, weights: np.ndarray, k: int) -> Reduced:
+    """The instance with dominated rows, every-row groups and duplicate columns removed, for
+    the best ``k`` rows (at least ``k`` rows are kept: dropped rows come back lowest first)."""
+    t0 = time.perf_counter()
+    seen = np.asarray(seen, bool)
+    w = np.asarray(weights, np.float64)
+    n, g = seen.shape
+    dominator = dominated_rows(seen)
+    drop = dominator >= 0
+    keep = np.flatnonzero(~drop)
+    if len(keep) < min(k, n):
+        back = np.flatnonzero(drop)[:min(k, n) - len(keep)]
+        keep = np.sort(np.concatenate([keep, back]))
+    sub = seen[keep]
+    cols_all = sub.all(axis=0) if len(keep) else np.zeros(g, bool)
+    seen_always = float(w[cols_all].sum())
+    live = sub.any(axis=0) & ~cols_all & (w > 0)
+    sub, w_live = sub[:, live], w[live]
+    if sub.shape[1]:
+        packed = np.packbits(sub, axis=0).T
+        _, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        merged_w = np.bincount(rank[inverse.reshape(-1)], weights=w_live, minlength=len(order))
+        sub = np.ascontiguousarray(sub[:, first[order]])
+        w_live = merged_w
+    return Reduced(sub, w_live, keep, dominator, seen_always, n, g, int(n - len(keep)), time.perf_counter() - t0)
+
+
+def mapped_rows(red: Reduced, rows) -> list:
+    """Rows of the reduced instance for original ``rows`` (a dropped row goes to its dominator
+    when that is kept; rows with no kept image are left out)."""
+    where = {int(r): i for i, r in enumerate(red.rows)}
+    out = []
+    for r in rows:
+        r = int(r)
+        j = where.get(r)
+        if j is None and red.dominator[r] >= 0:
+            j = where.get(int(red.dominator[r]))
+        if j is not None and j not in out:
+            out.append(j)
+    return out
