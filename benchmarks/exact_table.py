@@ -92,42 +92,36 @@ def _failure(exc: Exception, timeout: float) -> dict:
 
 
 _REDUCTION_KEY = re.compile(r"reduc", re.I)
+#: A key that is itself a before/after count (rows_before, groups_after, before_candidates, ...).
+_COUNT_KEY = re.compile(r"(row|candidate|group|column)s?_(before|after)|(before|after)_(row|candidate|group|column)s?", re.I)
 #: What a reduction report's keys may call its rows and its groups.
 _WHAT = {"rows": ("row", "candidate"), "groups": ("group", "column")}
 
 
 def _reductions(doc: dict) -> list:
-    """[(dotted path, dict)] of every reduction report in a plan document: dicts (or lists or
-    dicts of them, e.g. one per camera count) under a key naming a reduction, anywhere below
-    ``optimizer_details``, ``min_cameras`` and ``upper_bound`` (where the optimizer may put it)."""
+    """[(dotted path, dict)] of every reduction report in a plan document, anywhere below
+    ``optimizer_details``, ``min_cameras`` and ``upper_bound`` (where an optimizer may put it):
+    a dict with a before/after count among its own keys (the exact search's report:
+    ``optimizer_details.exact_search.rows_before``), or, under a key naming a reduction, a dict
+    whose own keys say before/after (``reduction: {before: {rows: ...}, after: ...}``); lists and
+    dicts of them (e.g. one per camera count) give one report each."""
     found = []
 
-    def take(value, path):
-        if isinstance(value, dict):
-            # A report says before/after in its own keys (rows_before, before: {rows: ...}).
-            if any("before" in str(key).lower() or "after" in str(key).lower() for key in value):
-                found.append((path, value))
-            else:                                   # e.g. one report per camera count: {"2": {...}, "3": {...}}
-                for key, v in value.items():
-                    take(v, f"{path}.{key}")
-        elif isinstance(value, list):
-            for i, v in enumerate(value):
-                take(v, f"{path}[{i}]")
-
-    def walk(obj, path):
+    def walk(obj, path, in_reduction):
         if isinstance(obj, dict):
+            own = [str(key).lower() for key in obj]
+            if any(_COUNT_KEY.search(key) for key in own) or \
+                    (in_reduction and any("before" in key or "after" in key for key in own)):
+                found.append((path, obj))
+                return
             for key, value in obj.items():
-                p = f"{path}.{key}" if path else str(key)
-                if _REDUCTION_KEY.search(str(key)):
-                    take(value, p)
-                else:
-                    walk(value, p)
+                walk(value, f"{path}.{key}", in_reduction or bool(_REDUCTION_KEY.search(str(key))))
         elif isinstance(obj, list):
             for i, v in enumerate(obj):
-                walk(v, f"{path}[{i}]")
+                walk(v, f"{path}[{i}]", in_reduction)
 
     for top in ("optimizer_details", "min_cameras", "upper_bound"):
-        walk(doc.get(top), top)
+        walk(doc.get(top), top, False)
     return found
 
 

@@ -96,6 +96,10 @@ def test_plan_fields_read_what_export_writes(table):
 @pytest.mark.parametrize("where, expect", [
     ({"optimizer_details": {"reduction": {"rows_before": 10, "rows_after": 4, "groups_before": 50, "groups_after": 7}}},
      [(10, 4, 50, 7)]),
+    # as core/selection/maxcover.py reports the exact search (optimizer_details.exact_search)
+    ({"optimizer_details": {"exact_search": {"method": "branch and bound", "rows_before": 2049, "groups_before": 69080,
+                                             "rows_after": 301, "groups_after": 5000, "nodes": 12}}},
+     [(2049, 301, 69080, 5000)]),
     ({"optimizer_details": {"exact": {"row_reduction": {"before": {"rows": 10, "groups": 50},
                                                          "after": {"rows": 4, "groups": 7}}}}}, [(10, 4, 50, 7)]),
     ({"optimizer_details": {"reductions": [{"candidates_before": 9, "candidates_after": 3}]}}, [(9, 3, None, None)]),
