@@ -38,6 +38,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -350,6 +351,9 @@ def main(argv=None) -> int:
     targets = [float(x) for x in args.targets.split(",") if x.strip()]
     if not counts:
         raise SystemExit("--counts: give at least one camera count")
+    # A kill (SIGTERM) as an exception: subprocess.run then kills the running plan, and the
+    # finally below removes the work folder (its caches are gigabytes) and keeps the rows so far.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     work = Path(tempfile.mkdtemp(prefix="camplace-exact-table-"))
     cache_root = args.cache_dir or work / "cache"
     extra_common = ["--time-limit", args.time_limit] if args.time_limit else []
