@@ -231,7 +231,8 @@ def _pairs(r, what: str) -> str:
         b, a = red.get(f"{what}_before"), red.get(f"{what}_after")
         if b is None and a is None:
             continue
-        text = f"{_num(b, '{:g}')} → {_num(a, '{:g}')}"
+        # one side missing: e.g. one camera, every row scored and nothing reduced
+        text = f"{_num(b, '{:g}') or 'n/a'} → {_num(a, '{:g}') or 'n/a'}"
         if text not in seen:
             seen.append(text)
     return ", ".join(seen)

@@ -123,6 +123,7 @@ def test_markdown_columns(table):
     assert row["optimizer"] == "exact" and row["coverage %"] == "99.459" and row["bound %"] == "99.460"
     assert row["bound − coverage pp"] == "0.001" and row["proven"] == "yes"
     assert row["rows before → after"] == "2049 → 312" and row["groups before → after"] == "69080 → 5210"
+    assert table._pairs({"reductions": [{"rows_before": 2049, "rows_after": None}]}, "rows") == "2049 → n/a"
     greedy = dict(zip(cols, (c.strip() for c in fixed[2].strip("|").split("|"))))
     assert greedy["proven"] == "yes (bound)" and greedy["rows before → after"] == "" and greedy["selection s"] == "12.3"
     refused = dict(zip(cols, (c.strip() for c in fixed[4].strip("|").split("|"))))
