@@ -14,8 +14,10 @@ included), as a user runs it:
   plus loading the cache, not the sight lines;
 - for each count k and optimizer: ``--max-cameras k --optimizer OPT --target-coverage 1.0`` (a
   target of 1 makes every optimizer use all k cameras, as benchmarks/optimizers.py does);
-- for each target t: ``--min-cameras --target-coverage t --max-cameras max(counts)`` (the
-  default optimizer with --min-cameras, exact, unless --min-optimizer says otherwise).
+- for each target t: ``--min-cameras --target-coverage t --max-cameras M``, M the largest count
+  unless --min-max-cameras says otherwise (a cell whose optimum with M cameras stays below t
+  answers "none"; a larger M lets it answer a count), with the default optimizer of
+  --min-cameras, exact, unless --min-optimizer says otherwise.
 
 Each run has a wall-clock limit (``--timeout``); a run past it, a refusal (exit 2, e.g. a memory
 guard) or a failure is a row with its message, not the end of the benchmark. From each run's
@@ -330,6 +332,8 @@ def parse_args(argv=None):
     ap.add_argument("--optimizers", help=f"comma list (camplace plan --optimizer; default {FULL['optimizers']})")
     ap.add_argument("--targets", help=f"--min-cameras targets, comma list ('' for none; default {FULL['targets']})")
     ap.add_argument("--min-optimizer", default=None, help="optimizer of the --min-cameras runs (default: the CLI's, exact)")
+    ap.add_argument("--min-max-cameras", type=int, default=None,
+                    help="--max-cameras of the --min-cameras runs (default: the largest of --counts)")
     ap.add_argument("--timeout", type=float, help=f"wall-clock limit of each run, s (default {FULL['timeout']:g})")
     ap.add_argument("--time-limit", type=float, help="camplace plan --time-limit, s (default: the CLI's, 120)")
     ap.add_argument("--threads", type=int, default=None, help="camplace plan --threads (default: the CLI's, one per core)")
@@ -365,7 +369,8 @@ def main(argv=None) -> int:
             "dirty": _dirty(_git("status", "--porcelain", "core")),
             "cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
             "python": platform.python_version(), "quick": args.quick, "timeout_s": args.timeout, "time_limit_s": args.time_limit,
-            "threads": args.threads, "counts": counts, "optimizers": optimizers, "targets": targets}
+            "threads": args.threads, "counts": counts, "optimizers": optimizers, "targets": targets,
+            "min_max_cameras": args.min_max_cameras}
     results: dict = {}
 
     def save():
@@ -394,7 +399,8 @@ def main(argv=None) -> int:
                     for k in counts for opt in optimizers]
             for t in targets:
                 opt = args.min_optimizer or "exact"
-                runs.append(("min-cameras", max(counts), opt, t, ["--min-cameras", "--max-cameras", max(counts),
+                k_max = args.min_max_cameras or max(counts)
+                runs.append(("min-cameras", k_max, opt, t, ["--min-cameras", "--max-cameras", k_max,
                                                                   "--target-coverage", t, "--optimizer", opt]))
             for i, (kind, k, opt, target, extra) in enumerate(runs):
                 out = work / name / f"run{i}"
