@@ -36,11 +36,11 @@ import numpy as np
 #: Elements of a (rows x groups) block converted to float64 at a time (~64 MB).
 _BLOCK = 1 << 23
 #: Heaviest residual groups in a two-rows-left pair table (rows x this many float64).
-_PAIR_COLUMNS = 2048
+_PAIR_COLUMNS = 256
 #: Pairs evaluated exactly at a time.
 _PAIR_BATCH = 256
 #: Pairs below the bound a pair table may leave before it is widened to more groups.
-_PAIR_LIVE = 20_000
+_PAIR_LIVE = 100_000
 
 
 @dataclass(frozen=True)
