@@ -127,9 +127,9 @@ def test_bounds_are_upper_bounds(seed):
             assert sb >= opt - TOL
             assert sb >= m.coverage(sel) - TOL
             v, kind = mc.upper_bound(m, sel, k)
-            assert kind in ("submodular", "lp", "branch and bound", "optimal over its candidates")
+            assert kind in ("submodular", "lp", "branch and bound", mc.OPTIMUM)
             assert v >= opt - TOL and v <= sb + TOL
-            if kind == "optimal over its candidates":
+            if kind == mc.OPTIMUM:
                 assert v == pytest.approx(opt, abs=TOL)
             # a search stopped at once still gives a bound
             v0, _ = mc.upper_bound(m, sel, k, use_lp=False, time_limit=0.0)
@@ -251,7 +251,7 @@ def test_imports_without_highspy():
                            np.ones(3), 3.0, np.arange(3))
         assert mc.greedy(m, 2).chosen == (0, 1)
         # one camera: every row scored; the branch and bound needs no solver
-        assert mc.upper_bound(m, (), 1) == (1 / 3, "optimal over its candidates")
+        assert mc.upper_bound(m, (), 1) == (1 / 3, mc.OPTIMUM)
         e = mc.exact(m, 2)
         assert e.proven_optimal and e.coverage == 2 / 3
         for call in (lambda: mc.exact(m, 2, redundancy=2), lambda: mc.lp_bound(m, 2)):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -9,7 +10,7 @@ import numpy as np
 from ..cell.camera import look_at_all
 from ..progress import report
 from .base import OptimizerOptions, PlannedCamera
-from .bounds import residual_bound
+from .bounds import bound_seconds, residual_bound
 from .coverage import importance_centre
 
 if TYPE_CHECKING:    # for annotations only: stages imports this module
@@ -29,6 +30,7 @@ class PaperGreedy(OptimizerOptions):
     name = "paper-greedy"
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
+        started = time.perf_counter()
         cameras, stop, rounds = self.search(prepared, weights, max_cameras, target, progress)
         details = {"optimizer_options": self.options()}
         if self.bound and cameras and prepared.table is not None:
@@ -37,7 +39,8 @@ class PaperGreedy(OptimizerOptions):
             over = (f"every set of {len(cameras)} of the {n_poses} poses paper-greedy considered "
                     f"({len(prepared.candidates)} positions, each aimed at each of its {len(rounds)} rounds' "
                     f"centres of gravity)")
-            details.update(residual_bound(prepared, weights, cameras, [rounds], over, self.redundancy))
+            details.update(residual_bound(prepared, weights, cameras, [rounds], over, self.redundancy,
+                                          bound_seconds(prepared, started)))
         return cameras, stop, details
 
     def search(self, prepared: Prepared, weights: np.ndarray, max_cameras: int, target: float, progress=None):

@@ -116,7 +116,12 @@ def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
     if table is None or not hasattr(method, "half_size"):
         return prepared.seen(list(poses), rows=rows)[:, live_idx]
     cell, support = prepared.cell, prepared.support
-    centers_u = cell.grid.centers_of(support.union)
+    # only the union voxels the live pairs lie in are tested against the frusta (a bound's
+    # residual has few of them)
+    used = np.unique(support.pair_union[live_idx])
+    slot = np.full(len(support.union), -1, np.int64)
+    slot[used] = np.arange(len(used))
+    centers_u = cell.grid.centers_of(support.union[used])
     frus = frustum_masks(cell.camera, list(poses), centers_u, method.half_size(cell))
     rows = np.asarray(rows)
     out = np.zeros((len(poses), len(live_idx)), bool)
@@ -129,7 +134,7 @@ def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
         live_bytes = np.unique(local >> 3)
         bits = np.unpackbits(table.bits[t][rows][:, live_bytes], axis=1).astype(bool)
         bits = bits[:, np.searchsorted(live_bytes, local >> 3) * 8 + (local & 7)]
-        out[:, a:b] = bits & frus[:, support.pair_union[offsets[t] + local]]
+        out[:, a:b] = bits & frus[:, slot[support.pair_union[offsets[t] + local]]]
     return out
 
 

@@ -477,12 +477,17 @@ def disjoint_bound(m, k) -> float:
     return float(picked[:len(picked) - k].sum())
 
 
+#: Kind of a bound that is the proven optimum (a plan below it is not optimal).
+OPTIMUM = "branch and bound: the optimum"
+
+
 #: A pair table is computed for a restricted instance when N² x groups stays below this
 #: (about a second of BLAS on these machines).
 _PAIR_TABLE_WORK = 4e10
 
 
-def _generated(m, k, start, time_limit, progress=None, stage="exact search", best_first=False) -> tuple:
+def _generated(m, k, start, time_limit, progress=None, stage="exact search", best_first=False,
+               generate=True) -> tuple:
     """The best ``k`` rows of ``m`` by constraint generation over the groups.
 
     Any set leaves at least as much unseen over all groups as over a subset C of them, so the
@@ -491,8 +496,9 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
     best set T over C misses groups outside C, those join C and the search runs again (the
     bound only rises). When T misses nothing outside C, T is optimal. ``best_first``: the
     searches expand the least bound first (for a bound within a time limit; depth first finds
-    good sets sooner, for a proof). Returns ``(rows, coverage, upper bound, proven, report)``:
-    rows of ``m``, fractions of ``m.total``."""
+    good sets sooner, for a proof). ``generate`` False: one search over every group (for a
+    matrix that is itself a few groups). Returns ``(rows, coverage, upper bound, proven,
+    report)``: rows of ``m``, fractions of ``m.total``."""
     t0 = time.perf_counter()
     n, g = m.seen.shape
     w = np.asarray(m.weights, np.float64)
@@ -503,7 +509,7 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
     # groups no row sees stay unseen whatever is chosen (the reduction drops them)
     never = float(w[~m.seen.any(axis=0)].sum())
     lower = max(never, disjoint_bound(m, k) * (1 - 1e-12))
-    in_c = ~m.seen[list(best)].any(axis=0)
+    in_c = ~m.seen[list(best)].any(axis=0) if generate else np.ones(g, bool)
     rounds, nodes, stop, last = 0, 0, "optimal", {}
     proven = best_unseen - never <= tolerance
     tick = _ticker(progress, stage, time_limit)
@@ -549,6 +555,23 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
               "rounds": rounds, "nodes": int(nodes), "stop": "optimal" if proven else stop,
               "seconds": time.perf_counter() - t0}
     return best, coverage, upper, proven, report
+
+
+def best_rows(m, k, start, time_limit, progress=None, best_first=False, generate=True) -> tuple:
+    """``(rows, coverage, upper bound, proven, report)`` of the constraint-generation branch and
+    bound for ``k`` rows of ``m`` (r = 1) from ``start`` within ``time_limit`` s; rows of ``m``,
+    fractions of ``m.total``. ``best_first`` favours the bound over finding sets (see
+    :mod:`camplace.selection.branch`); ``generate`` as for the search itself."""
+    k = max(0, min(int(k), m.seen.shape[0]))
+    if k == 0 or m.total <= 0 or m.seen.shape[1] == 0:
+        rows = tuple(range(k))
+        cov = m.coverage(rows) if rows else 0.0
+        return rows, cov, cov, True, {}
+    if k == 1:
+        rows, cov = _best_single(m)
+        return rows, cov, cov, True, {"method": "every candidate scored (one camera)"}
+    return _generated(m, k, start, time_limit, progress, "upper bound" if best_first else "exact search",
+                      best_first=best_first, generate=generate)
 
 
 def exact(m, k, time_limit=120.0, redundancy=1, memory_limit_bytes=None, progress=None) -> Selection:
@@ -707,7 +730,7 @@ def upper_bound(m, selection, k, use_lp=True, memory_limit_bytes=None, time_limi
     """(value, kind): the tightest of the bounds on the best ``k``-camera coverage (r = 1) —
     the submodular one around ``selection``, the branch and bound's (every row for one camera;
     else the constraint-generation search stopped at ``time_limit`` s, kind "branch and bound",
-    "optimal over its candidates" when it proved the optimum) and, with ``use_lp``, the LP
+    :data:`OPTIMUM` when it proved the bound is the optimum) and, with ``use_lp``, the LP
     relaxation where it fits ``memory_limit_bytes`` (skipped without highspy)."""
     best = (submodular_bound(m, selection, k), "submodular")
     try:
@@ -715,8 +738,8 @@ def upper_bound(m, selection, k, use_lp=True, memory_limit_bytes=None, time_limi
     except CellError:
         value, proven = None, False
     if value is not None and value <= best[0]:
-        best = (value, "optimal over its candidates" if proven else "branch and bound")
-    if use_lp and best[1] != "optimal over its candidates":
+        best = (value, OPTIMUM if proven else "branch and bound")
+    if use_lp and best[1] != OPTIMUM:
         try:
             lp = lp_bound(m, k, memory_limit_bytes=memory_limit_bytes)
         except CellError:

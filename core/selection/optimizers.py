@@ -23,7 +23,7 @@ import numpy as np
 from ..progress import report
 from . import maxcover
 from .base import OptimizerOptions, PlannedCamera
-from .bounds import matrix_details, ordered_cameras, residual_bound
+from .bounds import bound_seconds, matrix_details, ordered_cameras, residual_bound
 from .coverage import importance_centre
 from .greedy import PaperGreedy
 from .matrix import coverage_matrix
@@ -43,6 +43,7 @@ class OrientationGreedy(OptimizerOptions):
     name = "orientation-greedy"
 
     def select(self, prepared, weights, max_cameras, target, progress=None):
+        started = time.perf_counter()
         cell, support = prepared.cell, prepared.support
         total = float(weights.sum())
         remaining = np.asarray(weights, np.float64).copy()
@@ -87,7 +88,7 @@ class OrientationGreedy(OptimizerOptions):
             over = (f"every set of {len(cameras)} of the {n_poses} (position, orientation) poses orientation-greedy "
                     f"scored ({len(considered)} rounds)")
             details.update(residual_bound(prepared, weights, cameras, [sets for sets, _, _ in considered], over,
-                                          self.redundancy))
+                                          self.redundancy, bound_seconds(prepared, started)))
         return cameras, stop, details
 
 
@@ -157,7 +158,7 @@ class MatrixOptimizer(OptimizerOptions):
             # of a cold plan's time) unless the optimizer already proved one.
             known = (sel.upper_bound, sel.proven_optimal) if sel.upper_bound is not None and sel.report is not None \
                 else None
-            budget = 0.1 * (time.perf_counter() - t0)
+            budget = bound_seconds(prepared, t0)
             details.update(matrix_details(m, list(sel.chosen), max(1, len(sel.chosen)), over, self.redundancy,
                                           memory_limit_bytes=highs_limit, time_limit=budget, known=known))
         return cameras, stop, details
@@ -250,7 +251,8 @@ class LazyGreedy(MatrixOptimizer):
         if self.bound and cameras:
             over = (f"every set of {len(cameras)} of the {n_poses} (position, orientation) poses around the "
                     f"importance centre")
-            details.update(residual_bound(prepared, weights, cameras, [sets], over, self.redundancy))
+            details.update(residual_bound(prepared, weights, cameras, [sets], over, self.redundancy,
+                                          bound_seconds(prepared, t0)))
         return cameras, stop, details
 
     def _solve(self, m, k, target, lazy, highs_limit, progress=None):
