@@ -287,3 +287,31 @@ def test_an_instance_where_greedy_and_local_search_miss_the_optimum():
     # being one (a change in pruning or visibility); find another with the script named above
     assert lazy.coverage < best - 1e-9, (lazy.coverage, best)
     assert ls.coverage < best - 1e-9, (ls.coverage, best)
+
+
+@pytest.mark.parametrize("k", range(1, K_MAX + 1))
+def test_pose_set_bound_is_at_least_the_brute_force_optimum(inst, k):
+    # the bound a plan without a candidate matrix gets (paper-greedy's): over the 40 poses of
+    # the instance given as orientation sets (one pose per set, at its position), from the
+    # lazy-greedy cameras; for one camera it is the best pose's coverage itself
+    from camplace.selection.base import PlannedCamera
+    from camplace.selection.bounds import pose_set_bound
+
+    cell = real_cell(inst.cell)
+    m = cell.matrix
+    n_pos = len(cell.prepared.candidates)
+    sets = []
+    for r in inst.rows:
+        s = [None] * n_pos
+        s[int(m.candidates.position_index[r])] = m.candidates.poses[r]
+        sets.append(s)
+    lazy = mc.lazy_greedy(inst.sub, k)
+    cams = [PlannedCamera(f"c{i}", m.candidates.poses[inst.rows[j]], 0.0, 0.0, int(m.candidates.position_index[inst.rows[j]]))
+            for i, j in enumerate(lazy.chosen)]
+    value, kind, proven = pose_set_bound(cell.prepared, cell.weights, cams, [sets], time_limit=30.0)
+    assert value >= inst.brute[k] - BOUND_TOL, (value, inst.brute[k], kind)
+    assert value <= 1.0
+    if k == 1:
+        assert proven and value == pytest.approx(inst.brute[1], rel=2e-6)
+    if proven:
+        assert value == pytest.approx(inst.brute[k], rel=2e-6, abs=1e-9), kind
