@@ -203,8 +203,9 @@ def cmd_plan(args, bar) -> int:
         details = run.plan.details
         bound = details.get("upper_bound")
         if bound:
-            print(f"bound: within {bound['within_pct']:.3g} % of the best possible with these candidates "
-                  f"({bound['kind']}; {100 * bound['value']:.2f} % at most)")
+            gap = max(0.0, 100 * (bound["value"] - run.plan.coverage))
+            print(f"bound: {100 * bound['value']:.4f} % at most with these candidates, {gap:.4f} points above the "
+                  f"plan's coverage (within {bound['within_pct']:.3g} %; {bound['kind']})")
         if "single_failure_coverage" in details:
             print(f"single failure: {100 * details['single_failure_coverage']:.2f} % coverage left when the worst "
                   "camera fails")

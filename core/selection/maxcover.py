@@ -424,13 +424,25 @@ def engine_bytes(n: int, g: int, k: int) -> int:
     return int(3 * n * g + 8 * n * n + 16 * min(1 << 23, n * g) + max(1, k) * n * (9 * n + g))
 
 
+def check_matrix_memory(n: int, live_pairs: int, memory_limit_bytes) -> int:
+    """Refuse, before it is built, a candidate matrix of ``n`` rows over ``live_pairs`` weighted
+    support pairs whose packed signature table (one bit per row and pair, the build's largest
+    array before the pairs are merged into groups) would not fit; returns the estimate."""
+    need = int(live_pairs) * ((int(n) + 7) // 8) * 2
+    if memory_limit_bytes is not None and need > memory_limit_bytes:
+        raise CellError(f"the candidate matrix of {n} poses x {live_pairs} importance pairs needs about "
+                        f"{need / 1e9:.1f} GB to build, above the {memory_limit_bytes / 1e9:.1f} GB left for it; "
+                        "use a coarser candidate spacing or a larger voxel_size, or raise planner.memory_limit_gb")
+    return need
+
+
 def _check_engine_memory(m, k, memory_limit_bytes):
     n, g = m.seen.shape
     need = engine_bytes(n, g, k)
     if memory_limit_bytes is not None and need > memory_limit_bytes:
         raise CellError(f"the exact search over {n} candidates x {g} importance groups for {k} cameras needs about "
-                        f"{need / 1e9:.1f} GB, above the {memory_limit_bytes / 1e9:.1f} GB left for it; lower "
-                        "planner max_rows, choose local-search, or raise planner.memory_limit_gb")
+                        f"{need / 1e9:.1f} GB, above the {memory_limit_bytes / 1e9:.1f} GB left for it; use a "
+                        "coarser candidate spacing, choose local-search, or raise planner.memory_limit_gb")
 
 
 def _ticker(progress, stage, limit):

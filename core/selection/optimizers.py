@@ -114,6 +114,8 @@ class MatrixOptimizer(OptimizerOptions):
             greedy_cams, _, _ = PaperGreedy(bound=False).select(prepared, weights, max_cameras, target)
             extra = [(c.pose, c.candidate, "paper-greedy") for c in greedy_cams]
             cands = pruned_candidates(prepared, weights, self.spec, self.max_rows, extra=extra)
+            mc.check_matrix_memory(len(cands), int(np.count_nonzero(np.asarray(weights) > 0)),
+                                   prepared.cell.planner.memory_limit_gb * 1e9 / 2)
             m = coverage_matrix(prepared, weights, cands, progress)
             # One matrix at a time: a few hundred MB at most.
             for old_key in [k for k in prepared.memo if k[0] == "candidate matrix"]:
