@@ -140,15 +140,35 @@ def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
 
 def _unique_rows(packed: np.ndarray) -> tuple:
     """(distinct rows, inverse) of a uint8 matrix. Rows of up to 8 bytes (plans of up to 64
-    cameras) are compared as one integer each, far faster than ``np.unique(axis=0)``; the row
-    order differs, which :func:`camplace.selection.matrix.merge_columns` renumbers away."""
+    cameras) are compared as one integer each, far faster than ``np.unique(axis=0)``; longer
+    rows (a candidate matrix: one bit per pose) by a 64-bit hash of their words, every row then
+    checked byte for byte against its group's first row — any hash collision falls back to
+    ``np.unique(axis=0)``, so the result is exact. The row order differs, which
+    :func:`camplace.selection.matrix.merge_columns` renumbers away."""
     if packed.shape[1] <= 8:
         wide = np.zeros((len(packed), 8), np.uint8)
         wide[:, :packed.shape[1]] = packed
         _, first, inverse = np.unique(wide.view(np.uint64).ravel(), return_index=True, return_inverse=True)
         return packed[first], inverse.reshape(-1)
-    sig, inverse = np.unique(packed, axis=0, return_inverse=True)
-    return sig, inverse.reshape(-1)
+    n_words = (packed.shape[1] + 7) // 8
+    wide = np.zeros((len(packed), n_words * 8), np.uint8)
+    wide[:, :packed.shape[1]] = packed
+    words = wide.view(np.uint64)
+    # fixed odd multipliers: the hash (and so the result) is the same on every run
+    mult = np.random.Generator(np.random.PCG64(20261222)).integers(1, 2 ** 63, size=n_words, dtype=np.uint64)
+    mult |= np.uint64(1)
+    h = np.zeros(len(packed), np.uint64)
+    with np.errstate(over="ignore"):
+        for j in range(n_words):
+            h = (h ^ (words[:, j] * mult[j])) * np.uint64(0x9E3779B97F4A7C15)
+    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    step = max(1, (1 << 24) // max(1, packed.shape[1]))
+    for a in range(0, len(packed), step):
+        if not np.array_equal(packed[a:a + step], packed[first[inverse[a:a + step]]]):
+            sig, inverse = np.unique(packed, axis=0, return_inverse=True)
+            return sig, inverse.reshape(-1)
+    return packed[first], inverse
 
 
 def coverage_matrix(prepared, weights, candidates: CandidatePoses, progress=None, batch: int = 256,
