@@ -219,7 +219,7 @@ def test_cli_optimizers(tmp_path, capsys, name):
                  "--max-cameras", "2", "--seed", "2", "--time-limit", "20"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "bound: within" in out.out and "of the best possible with these candidates" in out.out
+    assert "bound: " in out.out and "% at most with these candidates" in out.out and "points above" in out.out
     doc = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert doc["optimizer"] == name and doc["upper_bound"]["value"] >= doc["coverage"] - 1e-9
 
@@ -228,7 +228,7 @@ def test_cli_paper_greedy_prints_bound(tmp_path, capsys):
     code = main(["plan", str(CELL), "--out", str(tmp_path / "o"), "--no-cache"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "bound: within" in out.out and "of the best possible with these candidates" in out.out
+    assert "bound: " in out.out and "% at most with these candidates" in out.out and "points above" in out.out
     doc = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert doc["optimizer"] == "paper-greedy" and doc["upper_bound"]["kind"]
 
