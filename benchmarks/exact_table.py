@@ -14,9 +14,9 @@ included), as a user runs it:
   plus loading the cache, not the sight lines;
 - for each count k and optimizer: ``--max-cameras k --optimizer OPT --target-coverage 1.0`` (a
   target of 1 makes every optimizer use all k cameras, as benchmarks/optimizers.py does);
-- for each target t: ``--min-cameras --target-coverage t --max-cameras M``, M the largest count
-  unless --min-max-cameras says otherwise (a cell whose optimum with M cameras stays below t
-  answers "none"; a larger M lets it answer a count), with the default optimizer of
+- for each target t: ``--min-cameras --target-coverage t --max-cameras M``, M = --min-max-cameras
+  (default 6: xarm7's optimum with 4 cameras is 99.8765 %, so at 0.999 it answers 5 where M = 4
+  could only say "none"; --quick: the largest count), with the default optimizer of
   --min-cameras, exact, unless --min-optimizer says otherwise.
 
 Each run has a wall-clock limit (``--timeout``); a run past it, a refusal (exit 2, e.g. a memory
@@ -248,7 +248,7 @@ def _note(r) -> str:
 
 FIXED_HEADER = ("| cameras | optimizer | used | coverage % | bound % | bound − coverage pp | proven | selection s | "
                 "wall s | rows before → after | groups before → after | load | stop / note |")
-MIN_HEADER = ("| target | optimizer | max | min cameras | coverage % | bound − coverage pp | proven | selection s | "
+MIN_HEADER = ("| target | optimizer | max | min cameras | coverage % | bound − coverage pp | set optimal | selection s | "
               "wall s | rows before → after | groups before → after | load | proof / note |")
 
 
@@ -265,7 +265,8 @@ def markdown(meta: dict, cells: dict) -> str:
              "(the machine may be shared). Coverage and bound are % of the cell's importance; *bound − coverage* is in "
              "percentage points; *proven* is the optimizer's own flag, or *yes (bound)* where the bound is within "
              f"{PROOF_TOL:g} of the coverage. *rows/groups before → after* is the reduction of the max-coverage "
-             "programme the plan reports (blank: none reported).", ""]
+             "programme the plan reports (blank: none reported). In the --min-cameras tables *set optimal* says whether "
+             "the answered set is proven the best of its count; whether the count is the fewest is the proof note.", ""]
     for name, c in cells.items():
         cold = c.get("cold") or {}
         lines += [f"## {name} (`{c['path']}`)", ""]
@@ -309,7 +310,7 @@ def markdown(meta: dict, cells: dict) -> str:
 #: 1-2 cameras, no local search (46-62 s a run on xarm7), one target and a short solver limit,
 #: written outside the repository so a smoke run never replaces the table's results.
 FULL = {"cells": "ur3,panda,xarm7", "counts": "1,2,3,4", "optimizers": "paper-greedy,local-search,exact",
-        "targets": "0.99,0.999", "timeout": 900.0, "time_limit": None, "out": DEFAULT_OUT}
+        "targets": "0.99,0.999", "min_max_cameras": 6, "timeout": 900.0, "time_limit": None, "out": DEFAULT_OUT}
 QUICK = {"cells": "xarm7", "counts": "1,2", "optimizers": "paper-greedy,exact", "targets": "0.99",
          "timeout": 300.0, "time_limit": 30.0, "out": Path(tempfile.gettempdir()) / "camplace_exact_table_quick.md"}
 
@@ -333,7 +334,8 @@ def parse_args(argv=None):
     ap.add_argument("--targets", help=f"--min-cameras targets, comma list ('' for none; default {FULL['targets']})")
     ap.add_argument("--min-optimizer", default=None, help="optimizer of the --min-cameras runs (default: the CLI's, exact)")
     ap.add_argument("--min-max-cameras", type=int, default=None,
-                    help="--max-cameras of the --min-cameras runs (default: the largest of --counts)")
+                    help=f"--max-cameras of the --min-cameras runs (default {FULL['min_max_cameras']}; "
+                         "--quick: the largest of --counts)")
     ap.add_argument("--timeout", type=float, help=f"wall-clock limit of each run, s (default {FULL['timeout']:g})")
     ap.add_argument("--time-limit", type=float, help="camplace plan --time-limit, s (default: the CLI's, 120)")
     ap.add_argument("--threads", type=int, default=None, help="camplace plan --threads (default: the CLI's, one per core)")

@@ -131,7 +131,7 @@ def test_markdown_columns(table):
     mcols = [c.strip() for c in table.MIN_HEADER.strip("|").split("|")]
     m = dict(zip(mcols, (c.strip() for c in mins[2].strip("|").split("|"))))
     assert m["min cameras"] == "3" and m["rows before → after"] == "2049 → 312, 2049 → 400"
-    assert m["proof / note"] == "2 cameras: bound 99.8 %" and m["proven"] == "no (optimal)"
+    assert m["proof / note"] == "2 cameras: bound 99.8 %" and m["set optimal"] == "no (optimal)"
     assert "**timeout**" in mins[3]
     assert "uncommitted changes in core/selection/maxcover.py" in text and "sight lines 12.1 s" in text
 
@@ -146,4 +146,4 @@ def test_failures_and_options(table):
     assert (quick.cells, quick.counts, quick.time_limit) == ("xarm7", "1", 30.0)
     assert not quick.out.resolve().is_relative_to(ROOT)           # a smoke run leaves the results alone
     full = table.parse_args([])
-    assert (full.counts, full.targets, full.out) == ("1,2,3,4", "0.99,0.999", table.DEFAULT_OUT)
+    assert (full.counts, full.targets, full.out, full.min_max_cameras) == ("1,2,3,4", "0.99,0.999", table.DEFAULT_OUT, 6)
