@@ -24,6 +24,7 @@ from .danger import DangerParams, check_danger
 from .human import HumanSpec, check_human
 from .mounts import MountSpec
 from .robot import MobileSpec
+from .search import METHODS as SEARCH_METHODS
 
 
 def is_mobile_data(data) -> bool:
@@ -45,7 +46,8 @@ class SensorSettings:
     """The depth camera and the search: field of view (deg), resolution (px), range
     [d_min, d_max) m, ``max_sensors``, weights (``w_hs`` None: chosen by
     :func:`camplace.mobile.search.default_w_hs`), ``bundle_resolution`` (cube-map bins per face
-    edge) and the search limits."""
+    edge), the search limits and ``search`` (the method of
+    :func:`camplace.mobile.search.plan_sensors`: "auto", or "hand" for the hand-written searches)."""
 
     mount: MountSpec
     hfov_deg: float = 30.0
@@ -59,6 +61,7 @@ class SensorSettings:
     w_hs: float | None = None
     bundle_resolution: int = 128
     time_limit: float = 120.0
+    search: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -157,7 +160,8 @@ def _sensors(t: Table) -> SensorSettings:
         d_min=t.number("d_min", 0.2, minimum=0.0), d_max=t.number("d_max", 8.0, positive=True),
         max_sensors=t.integer("max_sensors", 3, minimum=1), w_fa=t.number("w_fa", 1.0, minimum=0.0),
         w_hs=t.number("w_hs", None, positive=True), bundle_resolution=t.integer("bundle_resolution", 128, minimum=4),
-        time_limit=t.number("time_limit", 120.0, positive=True))
+        time_limit=t.number("time_limit", 120.0, positive=True),
+        search=t.string("search", "auto", choices=SEARCH_METHODS))
     for key in ("hfov_deg", "vfov_deg"):
         if not 0.0 < getattr(s, key) < 180.0:
             raise CellError(f"{t.where}.{key} = {getattr(s, key):g}: must be between 0 and 180 degrees (exclusive)")

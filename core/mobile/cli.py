@@ -61,9 +61,10 @@ def plan(args, bar, write, cache=None) -> int:
               f"P_valid {c['valid_poses']} ({100 * c['p_valid_fraction']:.2f} %)")
         _print_summary(doc)
         for s in doc["search"]:
+            took = doc["timings_s"].get(f"search_{s['sensors']}_sensors")
             print(f"  {s['sensors']} sensor(s): J = {s['cost']:.6g}, {s['hs_cells']} human cells shadowed, "
                   f"{'proven optimal' if s['proven_optimal'] else 'not proven optimal'} ({s['method']}"
-                  f"{'; ' + s['note'] if s['note'] else ''})")
+                  f"{'' if took is None else f', {took:.1f} s'}{'; ' + s['note'] if s['note'] else ''})")
         print(f"stop: {doc['stop_reason']}")
         scan = "the scan read from the cache" if doc["scan_from_cache"] else f"{doc['rays_cast']} rays"
         print(f"wrote {args.out / 'plan.json'} in {doc['timings_s']['total']:.1f} s ({scan})")

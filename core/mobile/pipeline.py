@@ -267,6 +267,51 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def search_input(scenes, table, w_hs: float, w_fa: float, cache: dict | None = None):
+    """The :class:`camplace.mobile.search.SearchInput` of a scan's valid poses (rows of
+    ``table.valid_index``): their human bits, FA, the exact union FA of a set and each pose's
+    free cells (``fa_set``, kept for the 8,192 poses asked last). ``cache``: the pose-set cache
+    shared with the plan's summaries."""
+    from .human_visibility import pose_sets
+    from .search import SearchInput
+
+    cache = {} if cache is None else cache
+    valid = table.valid_index
+    hv = np.unpackbits(table.hv_bits, axis=1, count=scenes.n_bits).astype(bool)
+    n_cells = scenes.cells
+
+    def fa_union(rows):
+        sets = [pose_sets(scenes, valid[r], cache, table) for r in rows]
+        total = 0.0
+        for j, cfg in enumerate(scenes.configs):
+            m = np.zeros(n_cells, bool)
+            for s in sets:
+                m |= s.fa[j]
+            total += float(scenes.states[cfg.robot].ksdf[m].sum())
+        return total
+
+    sets_cache = {}
+
+    def fa_set(row):
+        hit = sets_cache.get(row)
+        if hit is None:
+            ps = pose_sets(scenes, valid[row], cache, table)
+            ids, ws = [], []
+            for j, cfg in enumerate(scenes.configs):
+                cells = np.flatnonzero(ps.fa[j])
+                ids.append(cells + j * n_cells)
+                ws.append(scenes.states[cfg.robot].ksdf[cells])
+            hit = (np.concatenate(ids), np.concatenate(ws))
+            if len(sets_cache) >= 8192:
+                sets_cache.pop(next(iter(sets_cache)))
+            sets_cache[row] = hit
+        return hit
+
+    norm = len(scenes.configs) * scenes.cells
+    return SearchInput(hv, scenes.bit_weights, table.fa[valid], fa_union, w_hs, w_fa, norm, fa_set,
+                       len(scenes.configs) * n_cells)
+
+
 def plan_mobile(spec, progress=None, engine=None, cache=None, notice=None) -> MobileRun:
     """Algorithm 1 (every candidate pose, P_valid) and algorithm 2 (the sensor count raised
     until the human is fully visible) for a parsed mobile cell.
@@ -281,7 +326,7 @@ def plan_mobile(spec, progress=None, engine=None, cache=None, notice=None) -> Mo
     from .human_visibility import pose_sets, set_summary
     from .mounts import candidates as make_candidates
     from .robot import load_robot
-    from .search import SearchInput, SearchResult, SensorSet, plan_sensors
+    from .search import SearchResult, SensorSet, plan_sensors
     from .store import cached_scan
 
     t0 = time.perf_counter()
@@ -317,40 +362,12 @@ def plan_mobile(spec, progress=None, engine=None, cache=None, notice=None) -> Mo
     cache = {}
     t3 = time.perf_counter()
     if multi:
-        hv = np.unpackbits(table.hv_bits, axis=1, count=scenes.n_bits).astype(bool)
-        n_cells = scenes.cells
-
-        def fa_union(rows):
-            sets = [pose_sets(scenes, valid[r], cache, table) for r in rows]
-            total = 0.0
-            for j, cfg in enumerate(scenes.configs):
-                m = np.zeros(n_cells, bool)
-                for s in sets:
-                    m |= s.fa[j]
-                total += float(scenes.states[cfg.robot].ksdf[m].sum())
-            return total
-
-        sets_cache = {}
-
-        def fa_set(row):
-            hit = sets_cache.get(row)
-            if hit is None:
-                ps = pose_sets(scenes, valid[row], cache, table)
-                ids, ws = [], []
-                for j, cfg in enumerate(scenes.configs):
-                    cells = np.flatnonzero(ps.fa[j])
-                    ids.append(cells + j * n_cells)
-                    ws.append(scenes.states[cfg.robot].ksdf[cells])
-                hit = (np.concatenate(ids), np.concatenate(ws))
-                if len(sets_cache) >= 8192:
-                    sets_cache.pop(next(iter(sets_cache)))
-                sets_cache[row] = hit
-            return hit
-
-        inp = SearchInput(hv, scenes.bit_weights, table.fa[valid], fa_union, w_hs, w_fa, norm, fa_set,
-                          len(scenes.configs) * n_cells)
-        result = plan_sensors(inp, spec.sensors.max_sensors, seconds=spec.sensors.time_limit, progress=progress)
+        inp = search_input(scenes, table, w_hs, w_fa, cache)
+        result = plan_sensors(inp, spec.sensors.max_sensors, seconds=spec.sensors.time_limit, progress=progress,
+                              method=spec.sensors.search)
         chosen = tuple(int(valid[r]) for r in result.chosen.rows)
+        for s in result.per_count:
+            timings[f"search_{len(s.rows)}_sensors"] = s.seconds
     else:
         cost = (w_hs * table.hs[valid] - w_fa * table.fa[valid]) / norm
         best = int(np.lexsort((np.arange(len(valid)), cost))[0])
@@ -469,7 +486,7 @@ def _common(run: MobileRun, fmt: str) -> dict:
                          "d_min": s.d_min, "d_max": s.d_max, "bundle_resolution": s.bundle_resolution},
         "settings": {"mount_links": list(s.mount.links), "sampling": s.mount.sampling, "spacing": s.mount.spacing,
                      "offset": s.mount.offset, "orientations_per_dof": s.mount.orientations_per_dof,
-                     "max_sensors": s.max_sensors, "w_hs": w_hs, "w_fa": w_fa,
+                     "max_sensors": s.max_sensors, "w_hs": w_hs, "w_fa": w_fa, "search": s.search,
                      "danger": {"k1": spec.danger.k1, "k2": spec.danger.k2, "gamma": spec.danger.gamma,
                                 "resolution": spec.danger.resolution}},
         "robot_states": [{"time_s": float(t), "base": [float(run.world.states.base[i][0]), float(run.world.states.base[i][1]),

@@ -24,7 +24,12 @@ The search (the paper enumerates every n-subset of P_valid, eq. 22):
   the bound is the HS left minus the k largest HS gains, minus the FA already held plus the k
   largest single-sensor FAs.
 - :func:`plan_sensors` raises n until |HS_s| = 0 in every configuration, or until another
-  sensor no longer lowers |HS_s| (the paper's pillar case), and says which happened.
+  sensor no longer lowers |HS_s| (the paper's pillar case), and says which happened. Its
+  ``method`` "auto" (the default) scores every pose for one sensor, keeps the pair and cover
+  searches for counts where a full cover exists and wins, and otherwise solves the integer
+  programmes of :mod:`camplace.mobile.programme` (HiGHS) — the hand-written branch and bound
+  ran into its limits on multi-configuration scenes; "hand" runs the searches above alone,
+  kept to compare against.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -71,7 +76,8 @@ class SearchInput:
 class SensorSet:
     """A set of valid-pose rows with its cost: ``hs_weight`` / ``fa_weight`` KSDF-weighted,
     ``hs_cells`` human cells left unseen (all configurations), ``proven`` whether no n-set has a
-    lower J, ``method`` and ``note`` (why not proven, if not)."""
+    lower J, ``method``, ``note`` (why not proven, if not) and ``seconds`` (the search of this
+    count, wall clock; 0 where not timed)."""
 
     rows: tuple
     cost: float
@@ -81,6 +87,7 @@ class SensorSet:
     proven: bool
     method: str
     note: str = ""
+    seconds: float = 0.0
 
 
 def check_weights(w_hs: float, w_fa: float, min_human_ksdf: float, max_total_ksdf: float) -> None:
@@ -425,11 +432,79 @@ class SearchResult:
     full_visibility: bool
 
 
+def every_pose(inp: SearchInput) -> SensorSet:
+    """The single pose of least J, every pose scored from its HS bits and FA (exact: a set of
+    one has FA(S) = FA(v)); ties go to the lowest row."""
+    hs_w = inp.total - inp.hv.astype(np.float64) @ inp.bit_weight
+    cost = (inp.w_hs * hs_w - inp.w_fa * np.asarray(inp.fa, np.float64)) / inp.norm
+    best = int(np.lexsort((np.arange(len(cost)), cost))[0])
+    return _result(inp, (best,), True, "every pose scored")
+
+
+def programme_set(inp: SearchInput, n: int, incumbent: SensorSet | None, seconds: float, tick=_no_tick,
+                  covers=None, prepared=None, fewer: SensorSet | None = None) -> SensorSet:
+    """The n-set of least J from the integer programmes of :mod:`camplace.mobile.programme`
+    (needs ``inp.fa_set``); not proven when a limit stopped them, with the gap to their bound."""
+    from .programme import solve
+
+    # the previous count's optimum bounds J of every (n − 1)-set (a hair below: its J is a float sum)
+    fewer_bound = fewer.cost - 1e-9 * max(1.0, abs(fewer.cost)) if fewer is not None and fewer.proven else None
+    out = solve(inp, n, incumbent.rows if incumbent is not None else None, seconds, tick, covers=covers,
+                prepared=prepared, fewer_bound=fewer_bound)
+    if out.rows is None:
+        raise CellError("sensor search: the programme found no set")
+    note = ""
+    if not out.proven:
+        gap = out.cost - out.bound
+        note = f"the programme stopped: {out.note} (J within {gap:.3g} of the optimum)" if math.isfinite(gap) \
+            else f"the programme stopped: {out.note}"
+    best = _result(inp, out.rows, out.proven, "integer programme", note)
+    return best
+
+
+def auto_set(inp: SearchInput, n: int, incumbent: SensorSet | None, hidden: np.ndarray, seconds: float,
+             node_limit: int, eval_limit: int, tick, prepared, fewer: SensorSet | None = None) -> SensorSet:
+    """One count of :func:`plan_sensors`' "auto" method. When some n-set sees every coverable
+    human bit and eq. 20's weights make such a cover win, the optimum is the cover of most free
+    area, and the hand-written cover searches find it faster than the programme: the free area
+    is all that is left to decide, and the surrogate's summed FA is a weak bound on a union
+    (scenario 1's pair: the pair search proves it, the programme alternation had not after
+    156 rounds in 120 s; docs/mobile_manipulator.md). Otherwise the programme, told when no
+    cover exists."""
+    from . import programme
+
+    t0 = time.perf_counter()
+    covers = programme.cover_exists(inp, n, seconds, tick, prepared)
+    if covers and not hidden.any() and programme.cover_wins(inp, n, prepared):
+        if n == 2:
+            found, complete = pair_cover(inp, eval_limit, seconds, tick)
+        else:
+            found, complete = full_cover(inp, n, node_limit, eval_limit, seconds, tick=tick)
+        if found is not None:
+            return found
+    left = max(0.0, seconds - (time.perf_counter() - t0))
+    return programme_set(inp, n, incumbent, left, tick, covers=False if covers is False else None,
+                         prepared=prepared, fewer=fewer)
+
+
+#: Sensor-search methods of :func:`plan_sensors`.
+METHODS = ("auto", "hand")
+
+
 def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_000, node_limit: int = 200_000,
-                 eval_limit: int = 200_000, seconds: float = 120.0, progress=None) -> SearchResult:
+                 eval_limit: int = 200_000, seconds: float = 120.0, progress=None, method: str = "auto") -> SearchResult:
     """Raise the sensor count from 1 until |HS_s| = 0 in every configuration (section 5), at
     most ``max_sensors``; stop earlier when one more sensor leaves as much of the human
-    shadowed as before, and then answer with the previous count's set."""
+    shadowed as before, and then answer with the previous count's set.
+
+    ``method`` "auto": n-sets by enumeration when there are at most ``exhaustive_limit``, else
+    one sensor by scoring every pose and more by :func:`auto_set` (the cover searches where a
+    full cover wins, else the integer programme; the hand-written searches when ``inp`` has
+    no ``fa_set``). "hand": the hand-written searches only (pair threshold search, cover and J
+    branch and bound), as before the programme — kept to compare against. ``seconds`` limits
+    each count's search."""
+    if method not in METHODS:
+        raise CellError(f"sensor search: method {method!r}; one of {', '.join(METHODS)}")
     v = len(inp.hv)
     if v == 0:
         raise CellError("sensors: no candidate pose sees the human in any configuration (P_valid is empty); "
@@ -442,13 +517,24 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
     hidden = uncoverable_bits(inp)
     per_count = []
     stop = ""
+    prepared = None
     for n in range(1, min(max_sensors, v) + 1):
         report(progress, "sensor search", n - 1, max_sensors)
         if progress is not None:
             tick.done = n - 1
         inc = greedy_sets[n - 1] if n - 1 < len(greedy_sets) else None
+        t_count = time.perf_counter()
         if math.comb(v, n) <= exhaustive_limit:
             best = exhaustive(inp, n, exhaustive_limit, tick)
+        elif method == "auto" and n == 1:
+            best = every_pose(inp)
+        elif method == "auto" and inp.fa_set is not None:
+            if prepared is None:
+                from .programme import prepare
+
+                prepared = prepare(inp, tick)
+            best = auto_set(inp, n, inc, hidden, seconds, node_limit, eval_limit, tick, prepared,
+                            per_count[-1] if per_count else None)
         else:
             if hidden.any():
                 found, complete = None, True
@@ -467,6 +553,7 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
         if inc is not None and inc.cost < best.cost:
             best = SensorSet(inc.rows, inc.cost, inc.hs_weight, inc.fa_weight, inc.hs_cells, False, "greedy",
                              "greedy beat the limited search")
+        best = replace(best, seconds=time.perf_counter() - t_count)
         per_count.append(best)
         if best.hs_cells == 0:
             stop = f"full human visibility with {n} sensor{'s' if n > 1 else ''}"
