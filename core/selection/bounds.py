@@ -94,7 +94,7 @@ def pose_set_bound(prepared, weights, cameras, pose_sets, time_limit=5.0) -> tup
     own = prepared.seen([c.pose for c in cameras], rows=[c.candidate for c in cameras]).any(axis=0)
     in_c = ~own & (weights > 0)
     lower = 0.0
-    best_unseen = float(weights[in_c].sum())
+    best_unseen = float(weights[~own & (weights > 0)].sum())
     start = plan_rows
     proven = best_unseen <= 0
     seen_c = np.zeros((len(cands), 0), bool)           # columns over C, grown by each round's new pairs

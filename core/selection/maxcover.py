@@ -24,6 +24,7 @@ rows of ``m.seen``.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import time
@@ -489,6 +490,21 @@ def disjoint_bound(m, k) -> float:
     return float(picked[:len(picked) - k].sum())
 
 
+@dataclass(frozen=True)
+class _Plain:
+    """A bare max-coverage instance (what lazy greedy and local search read of a matrix)."""
+
+    seen: np.ndarray
+    weights: np.ndarray
+    total: float
+
+    def coverage(self, rows) -> float:
+        rows = list(rows)
+        if not rows or self.total <= 0:
+            return 0.0
+        return float(self.weights[self.seen[rows].any(axis=0)].sum()) / self.total
+
+
 #: Kind of a bound that is the proven optimum (a plan below it is not optimal).
 OPTIMUM = "branch and bound: the optimum"
 
@@ -537,7 +553,15 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
         table = None
         if k_red >= 2 and red.seen.shape[1] and len(red.rows) ** 2 * red.seen.shape[1] <= _PAIR_TABLE_WORK:
             table = pair_table(red.seen, red.weights)
-        out = least_unseen(red.seen, red.weights, k_red, start=mapped_rows(red, best),
+        inc = _padded_rows(mapped_rows(red, best), k_red, len(red.rows))
+        if red.seen.shape[1] and k_red < len(red.rows):
+            # the best set over all groups is often poor over C (C is where it failed): a
+            # search of C's own gives the branch and bound a far lower incumbent to prune with
+            sub = _Plain(red.seen, red.weights, float(red.weights.sum()))
+            own = local_search(sub, lazy_greedy(sub, k_red, target=2.0).chosen)
+            if len(own.chosen) == k_red and own.coverage > sub.coverage(inc):
+                inc = list(own.chosen)
+        out = least_unseen(red.seen, red.weights, k_red, start=inc,
                            time_limit=max(0.0, time_limit - (time.perf_counter() - t0)), tolerance=tolerance,
                            pairs=table, tick=tick, best_first=best_first)
         nodes += out.nodes
@@ -836,6 +860,9 @@ def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None, pro
             count, answer = count - 1, e
             proof = f"the exact search reaches {e.coverage:.6f} with {count} cameras"
             continue
+        if answer.report is None and e.report is not None:
+            # plan.json shows the search that settled the count (rows and groups it reduced to)
+            answer = dataclasses.replace(answer, report=dict(e.report, settles=f"{count - 1} cameras"))
         if e.upper_bound is not None and e.upper_bound < target - _REACH:
             how = "their optimum" if e.proven_optimal else "a proven bound on their optimum"
             return count, answer, proof + f"; {count - 1} cameras cannot: {how} is {e.upper_bound:.6f}"
