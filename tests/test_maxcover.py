@@ -288,3 +288,11 @@ def test_programmes_that_would_not_fit_the_memory_limit_are_refused_or_skipped()
     count, sel, proof = mc.min_cameras(m, 0.99, 6, memory_limit_bytes=search - 1)
     assert sel.coverage >= 0.99 - 1e-9 or count is None
     assert "not proven" in proof and "exact search over 10 candidates" in proof
+
+
+def test_candidate_matrix_is_refused_before_it_is_built():
+    # one bit per pose and pair, packed, and as much again for the merge: 2 x 1e6 x 256 bytes
+    assert mc.check_matrix_memory(2048, 1_000_000, None) == 512_000_000
+    assert mc.check_matrix_memory(2048, 1_000_000, 512_000_000) == 512_000_000
+    with pytest.raises(CellError, match="candidate matrix of 2048 poses x 1000000 importance pairs needs about 0.5 GB"):
+        mc.check_matrix_memory(2048, 1_000_000, 511_999_999)
