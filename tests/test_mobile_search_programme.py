@@ -170,7 +170,7 @@ def test_plan_sensors_uses_the_programme_and_agrees_with_the_hand_searches(inst)
     prepared = programme.prepare(inp)
     expect = ["every pose scored"]
     for n in range(2, len(auto.per_count) + 1):
-        covers = programme.cover_exists(inp, n, prepared=prepared) and programme.cover_wins(inp, n, prepared)
+        covers = programme.cover_exists(inp, n, prepared=prepared) and programme.cover_wins(inp, n)
         expect.append(("pair threshold search" if n == 2 else "cover branch and bound") if covers
                       else "integer programme")
     assert [s.method for s in auto.per_count] == expect

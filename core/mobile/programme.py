@@ -446,13 +446,14 @@ def prepare(inp, tick=None) -> Prepared:
     return Prepared(seen, weights, hidden, Signatures(seen, tick))
 
 
-def cover_wins(inp, n: int, prepared) -> bool:
+def cover_wins(inp, n: int) -> bool:
     """Whether eq. 20's weights make every full cover beat every set that shadows a coverable
-    human group: w_HS · (least group KSDF) > w_FA · (the n largest single FAs)."""
-    if prepared.seen.shape[1] == 0:
+    human cell: w_HS · (least coverable cell KSDF) > w_FA · (the n largest single FAs)."""
+    coverable = inp.hv.any(axis=0) if len(inp.hv) else np.zeros(inp.hv.shape[1], bool)
+    if not coverable.any():
         return True
     top = float(np.sort(np.asarray(inp.fa, np.float64))[::-1][:n].sum())
-    return inp.w_hs * float(prepared.weights.min()) > inp.w_fa * top
+    return inp.w_hs * float(inp.bit_weight[coverable].min()) > inp.w_fa * top
 
 
 def cover_exists(inp, n: int, seconds: float = 60.0, tick=None, prepared=None):

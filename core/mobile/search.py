@@ -469,13 +469,15 @@ def auto_set(inp: SearchInput, n: int, incumbent: SensorSet | None, hidden: np.n
     area, and the hand-written cover searches find it faster than the programme: the free area
     is all that is left to decide, and the surrogate's summed FA is a weak bound on a union
     (scenario 1's pair: the pair search proves it, the programme alternation had not after
-    156 rounds in 120 s; docs/mobile_manipulator.md). Otherwise the programme, told when no
-    cover exists."""
+    146 rounds in 120 s; docs/mobile_manipulator.md). Otherwise the programme, told when no
+    cover exists. ``prepared()`` gives the programmes' shared preparation, made on first use."""
     from . import programme
 
     t0 = time.perf_counter()
-    covers = programme.cover_exists(inp, n, seconds, tick, prepared)
-    if covers and not hidden.any() and programme.cover_wins(inp, n, prepared):
+    # greedy's set seeing every cell settles it without a programme; ``prepared()`` is made once
+    covers = True if incumbent is not None and incumbent.hs_cells == 0 else \
+        programme.cover_exists(inp, n, seconds, tick, prepared())
+    if covers and not hidden.any() and programme.cover_wins(inp, n):
         if n == 2:
             found, complete = pair_cover(inp, eval_limit, seconds, tick)
         else:
@@ -484,7 +486,7 @@ def auto_set(inp: SearchInput, n: int, incumbent: SensorSet | None, hidden: np.n
             return found
     left = max(0.0, seconds - (time.perf_counter() - t0))
     return programme_set(inp, n, incumbent, left, tick, covers=False if covers is False else None,
-                         prepared=prepared, fewer=fewer)
+                         prepared=prepared(), fewer=fewer)
 
 
 #: Sensor-search methods of :func:`plan_sensors`.
@@ -517,7 +519,16 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
     hidden = uncoverable_bits(inp)
     per_count = []
     stop = ""
-    prepared = None
+    shared = []
+
+    def prepared():
+        """The programmes' shared preparation (human groups, signatures), made on first use."""
+        if not shared:
+            from .programme import prepare
+
+            shared.append(prepare(inp, tick))
+        return shared[0]
+
     for n in range(1, min(max_sensors, v) + 1):
         report(progress, "sensor search", n - 1, max_sensors)
         if progress is not None:
@@ -529,10 +540,6 @@ def plan_sensors(inp: SearchInput, max_sensors: int, exhaustive_limit: int = 20_
         elif method == "auto" and n == 1:
             best = every_pose(inp)
         elif method == "auto" and inp.fa_set is not None:
-            if prepared is None:
-                from .programme import prepare
-
-                prepared = prepare(inp, tick)
             best = auto_set(inp, n, inc, hidden, seconds, node_limit, eval_limit, tick, prepared,
                             per_count[-1] if per_count else None)
         else:
