@@ -711,6 +711,30 @@ def solve(inp, n: int, incumbent=None, seconds: float = 120.0, tick=None,
 
     if best_rows is not None:
         consider(improve(inp, best_rows, prepared, tick))
+
+    def neighbours(rows, cands, most: int = 64):
+        """Poses outside ``cands`` that, in place of one pose of ``rows``, make a set whose
+        surrogate beats the best J (up to ``most``, best first): the near ties the surrogate
+        would otherwise hand over one round each."""
+        if rows is None or n < 2:
+            return set()
+        rows = list(rows)
+        found = {}
+        for i in range(len(rows)):
+            rest = rows[:i] + rows[i + 1:]
+            covered = seen_h[rest].any(axis=0)
+            gain = _gains(seen_h, np.where(covered, 0.0, gw))
+            seen_w = float(gw[covered].sum()) + gain
+            if cover:
+                least = np.where(seen_w >= float(gw.sum()) * (1 - 1e-9),
+                                 off_cover - inp.w_fa * (float(fa[rest].sum()) + fa) / inp.norm, math.inf)
+            else:
+                least = off_all - (inp.w_hs * seen_w + inp.w_fa * (float(fa[rest].sum()) + fa)) / inp.norm
+            least[rows] = math.inf
+            for u in np.flatnonzero(least < best_j):
+                if int(u) not in cands:
+                    found[int(u)] = min(found.get(int(u), math.inf), float(least[u]))
+        return set(sorted(found, key=lambda u: (found[u], u))[:most])
     lower = -math.inf
     cands = set(best_rows or ())
     if best_rows is None:
@@ -729,7 +753,7 @@ def solve(inp, n: int, incumbent=None, seconds: float = 120.0, tick=None,
         lower = min((off_cover if cover else off_all) + bnd / scale, best_j)
         if best_j - lower <= tolerance():
             return outcome(True, lower, "", 0, cands)
-    cands |= siblings(best_rows, cands, 2 * n)
+    cands |= siblings(best_rows, cands, 2 * n) | neighbours(best_rows, cands)
     rounds, note = 0, ""
     while True:
         tick()
@@ -774,4 +798,5 @@ def solve(inp, n: int, incumbent=None, seconds: float = 120.0, tick=None,
             note = "the surrogate repeated a candidate set"
             break
         cands |= new | siblings(sorted(new), cands | new, 2 * n)
+        cands |= neighbours(best_rows, cands)
     return outcome(False, lower, note, rounds, cands)
