@@ -39,8 +39,11 @@ _BLOCK = 1 << 23
 _PAIR_COLUMNS = 256
 #: Pairs evaluated exactly at a time.
 _PAIR_BATCH = 256
-#: Pairs below the bound a pair table may leave before it is widened to more groups.
-_PAIR_LIVE = 100_000
+#: Pairs below the bound a pair table may leave without being widened to more groups.
+_PAIR_LIVE = 20_000
+#: How much cheaper one multiply-add of the float32 gram is than one element of an exact
+#: pair check (measured on these machines, roughly).
+_GRAM_ADVANTAGE = 0.125
 
 
 @dataclass(frozen=True)
@@ -309,7 +312,11 @@ def _best_pair(seen_t, rows, cols, w_res, beat, deadline, pairs=None) -> tuple:
             gram = (z[:, first].T @ z).astype(np.float64)          # (|first|, r)
             # float32 sums of len(top) positive terms: relative error below (n + 3) 2^-23
             lower_all = gram * (1.0 - (len(top) + 3) * 2.0 ** -23)
-            if width >= len(cols) or np.count_nonzero(lower_all < beat) <= 2 * _PAIR_LIVE:
+            live = np.count_nonzero(lower_all < beat)
+            # widen while checking the pairs left one by one (a bool AND and a float64 dot over
+            # every residual group each) would cost more than a four times wider float32 gram
+            if width >= len(cols) or live <= _PAIR_LIVE or \
+                    live * len(cols) <= _GRAM_ADVANTAGE * len(first) * r * min(4 * width, len(cols)):
                 break
             width *= 4
     lower_all -= 1e-300
