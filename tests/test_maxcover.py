@@ -296,3 +296,20 @@ def test_candidate_matrix_is_refused_before_it_is_built():
     assert mc.check_matrix_memory(2048, 1_000_000, 512_000_000) == 512_000_000
     with pytest.raises(CellError, match="candidate matrix of 2048 poses x 1000000 importance pairs needs about 0.5 GB"):
         mc.check_matrix_memory(2048, 1_000_000, 511_999_999)
+
+
+def test_exact_search_reports_progress_and_can_be_cancelled():
+    from camplace.errors import Cancelled
+
+    m = random_matrix(3, n=14, g=60, density=0.3)
+    seen_stages = []
+
+    def progress(stage, done, total):
+        seen_stages.append(stage)
+        raise Cancelled("stop")
+
+    with pytest.raises(Cancelled):
+        mc.exact(m, 3, progress=progress)
+    assert seen_stages == ["exact search"]
+    # without a callback the same search runs to the optimum
+    assert mc.exact(m, 3).coverage == pytest.approx(brute(m, 3), abs=TOL)
