@@ -25,7 +25,6 @@ import argparse
 import importlib.util
 import re
 import sys
-import tempfile
 import tomllib
 from pathlib import Path
 
@@ -129,12 +128,8 @@ def solve_cycle(urdf):
 
 
 def fk_tip(urdf, q, T_base):
-    cfg = np.zeros(urdf.num_actuated_joints)
-    for name, v in zip(JOINTS, q):
-        cfg[urdf.actuated_joint_names.index(name)] = v
-    urdf.update_cfg(cfg)
-    T = T_base @ urdf.get_transform(FLANGE, urdf.base_link)
-    return T[:3, 3] + TIP_OFFSET * T[:3, 2], T[:3, 2]
+    """Tip and tool axis through yourdfpy's own FK (independent of ``Chain``)."""
+    return ur3.yourdfpy_tip(urdf, JOINTS, q, T_base, tool_length=TIP_OFFSET, flange=FLANGE)
 
 
 def check_waypoints(cell_path):
@@ -168,17 +163,6 @@ def waypoint_block(qs) -> str:
                   "joints_deg = [" + ", ".join(f"{v:9.4f}" for v in np.degrees(q)) + "]  # in the order of robot.joints"]
     lines.append(END_MARK)
     return "\n".join(lines)
-
-
-def swept_hazards(cell_path: Path, step: float = 0.05):
-    """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s."""
-    from camplace.cell.cellfile import load_cell
-
-    text = re.sub(r"(?m)^step = [0-9.]+", f"step = {step}", cell_path.read_text())
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "swept.toml"
-        path.write_text(text)
-        return load_cell(path).hazards
 
 
 def grid_bounds(points):
@@ -222,7 +206,7 @@ def main(argv=None):
         for path in CELL_FILES:
             ur3.write_block(path, block, BEGIN_MARK, END_MARK)
             print(f"wrote waypoints into {path.name}")
-    bodies = swept_hazards(CELL_FILES[0])
+    bodies = ur3.swept_hazards(CELL_FILES[0])
     pts = np.concatenate([b.vertices.reshape(-1, 3) for b in bodies])
     lo, hi = grid_bounds(pts)
     print(f"swept volume: {np.round(pts.min(0), 3).tolist()} .. {np.round(pts.max(0), 3).tolist()}; grid rule: {lo.tolist()} .. {hi.tolist()}")

@@ -33,6 +33,7 @@ import argparse
 import math
 import re
 import sys
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -320,12 +321,26 @@ def sample_cycle(times, qs, period, dt):
 
 
 # -------------------------------------------------------------- yourdfpy check
-def yourdfpy_tip(urdf, joint_names, q_rad, T_base, tool_length=TOOL_LENGTH):
-    """Tool tip and axis in world through yourdfpy's own FK."""
+def yourdfpy_tip(urdf, joint_names, q_rad, T_base, tool_length=TOOL_LENGTH, flange=FLANGE):
+    """Tool tip and axis in world through yourdfpy's own FK (independent of ``Chain``); actuated
+    joints not in ``joint_names`` (a gripper's fingers) stay at 0. The other sample robots'
+    scripts call it with their own flange and tool length."""
     cfg = dict(zip(joint_names, q_rad))
-    urdf.update_cfg([cfg[n] for n in urdf.actuated_joint_names])
-    T = T_base @ urdf.get_transform(FLANGE, urdf.base_link)
+    urdf.update_cfg([cfg.get(n, 0.0) for n in urdf.actuated_joint_names])
+    T = T_base @ urdf.get_transform(flange, urdf.base_link)
     return tip_and_axis(T, tool_length)
+
+
+def swept_hazards(cell_path: Path, step: float = 0.05):
+    """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s (for the
+    swept-volume checks of the waypoint scripts)."""
+    from camplace.cell.cellfile import load_cell
+
+    text = re.sub(r"(?m)^step = [0-9.]+", f"step = {step}", cell_path.read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "swept.toml"
+        path.write_text(text)
+        return load_cell(path).hazards
 
 
 def read_cell(cell_path):

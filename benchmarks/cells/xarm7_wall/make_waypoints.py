@@ -29,7 +29,6 @@ import argparse
 import importlib.util
 import re
 import sys
-import tempfile
 import tomllib
 from pathlib import Path
 
@@ -159,13 +158,8 @@ def solve_cycle(urdf):
 
 
 def fk_tip(urdf, q, T_base):
-    """Tip and cup axis through yourdfpy's own FK (independent of ``Chain``)."""
-    cfg = np.zeros(urdf.num_actuated_joints)
-    for name, v in zip(JOINTS, q):
-        cfg[urdf.actuated_joint_names.index(name)] = v
-    urdf.update_cfg(cfg)
-    T = T_base @ urdf.get_transform(FLANGE, urdf.base_link)
-    return T[:3, 3] + TIP_OFFSET * T[:3, 2], T[:3, 2]
+    """Tip and tool axis through yourdfpy's own FK (independent of ``Chain``)."""
+    return ur3.yourdfpy_tip(urdf, JOINTS, q, T_base, tool_length=TIP_OFFSET, flange=FLANGE)
 
 
 def check_waypoints(cell_path=CELL_FILE):
@@ -193,17 +187,6 @@ def waypoint_block(qs) -> str:
                   "joints_deg = [" + ", ".join(f"{v:9.4f}" for v in np.degrees(q)) + "]  # in the order of robot.joints"]
     lines.append(END_MARK)
     return "\n".join(lines)
-
-
-def swept_hazards(cell_path: Path, step: float = 0.05):
-    """CamPlace's own hazard bodies of ``cell_path`` re-sampled every ``step`` s."""
-    from camplace.cell.cellfile import load_cell
-
-    text = re.sub(r"(?m)^step = [0-9.]+", f"step = {step}", cell_path.read_text())
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "swept.toml"
-        path.write_text(text)
-        return load_cell(path).hazards
 
 
 def grid_bounds(points):
@@ -259,7 +242,7 @@ def main(argv=None):
             print(f"CHECK FAILED {CELL_FILE.name} waypoint {label}: tip error {err * 1e3:.3f} mm, axis {ae:.4f} deg")
             return 1
     print(f"re-read check passed: {CELL_FILE.name}'s waypoints through yourdfpy's FK")
-    bodies = swept_hazards(CELL_FILE)
+    bodies = ur3.swept_hazards(CELL_FILE)
     pts = np.concatenate([b.vertices.reshape(-1, 3) for b in bodies])
     lo, hi = grid_bounds(pts)
     print(f"swept volume: {np.round(pts.min(0), 3).tolist()} .. {np.round(pts.max(0), 3).tolist()}; "
