@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CellError
+from ..highs import new_highs
 
 #: Estimated HiGHS bytes per matrix entry of a programme (as camplace.selection.maxcover's).
 BYTES_PER_ENTRY = 150
@@ -90,15 +91,7 @@ class Outcome:
 
 
 def _highs(time_limit: float):
-    try:
-        import highspy
-    except ImportError as exc:
-        raise CellError(_MISSING_HIGHS) from exc
-    try:                      # the plain class: highspy.Highs() prints a banner when made
-        from highspy._core import _Highs as cls
-    except ImportError:
-        cls = highspy.Highs
-    h = cls()
+    highspy, h = new_highs(_MISSING_HIGHS)
     for name, value in (("output_flag", False), ("log_to_console", False), ("mip_rel_gap", GAP),
                         ("mip_abs_gap", 0.0), ("threads", 1), ("random_seed", 0),
                         ("time_limit", max(0.01, float(time_limit)))):

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CellError
+from ..highs import new_highs
 from .branch import least_unseen, pair_table
 from .reduction import mapped_rows, reduce
 
@@ -341,16 +342,7 @@ def anneal(m, start, seed=0, iterations=5000, redundancy=1) -> Selection:
 # ----------------------------------------------------------------------------- HiGHS
 
 def _highs():
-    try:
-        import highspy
-    except ImportError as exc:
-        raise CellError(_MISSING_HIGHS) from exc
-    try:                      # the plain class: highspy.Highs() prints a banner when made
-        from highspy._core import _Highs as cls
-    except ImportError:
-        cls = highspy.Highs
-    h = cls()
-    return highspy, h
+    return new_highs(_MISSING_HIGHS)
 
 
 def _model(m, k, r, integer, time_limit, memory_limit_bytes=None):
