@@ -69,19 +69,15 @@ def pick(inp, count: int = POSES, seed: int = 2026) -> np.ndarray:
 
 
 def instance(inp, rows: np.ndarray) -> dict:
+    from camplace.mobile.programme import free_cell_matrix
+
     hv = inp.hv[rows]
     some = hv.any(axis=0)
     bits, bit_weight = hv[:, some], inp.bit_weight[some]
     if not some.all():
         bits = np.concatenate([bits, np.zeros((len(rows), 1), bool)], axis=1)
         bit_weight = np.concatenate([bit_weight, [inp.bit_weight[~some].sum()]])
-    parts = [inp.fa_set(int(r)) for r in rows]
-    ids = np.concatenate([np.asarray(p[0], np.int64) for p in parts])
-    used, first = np.unique(ids, return_index=True)
-    weight = np.concatenate([np.asarray(p[1], np.float64) for p in parts])[first]
-    dense = np.zeros((len(rows), len(used)), bool)
-    for i, (c, _) in enumerate(parts):
-        dense[i, np.searchsorted(used, np.asarray(c, np.int64))] = True
+    dense, weight = free_cell_matrix([inp.fa_set(int(r)) for r in rows])
     # cells seen by exactly the same poses are one group: every union's FA is a sum over groups
     sig = np.packbits(dense, axis=0).T
     _, group_first, group = np.unique(sig, axis=0, return_index=True, return_inverse=True)

@@ -153,14 +153,22 @@ def _fa_columns(inp, rows, store: dict) -> tuple:
         parts.append(store[r])
     if not parts:
         return np.zeros((0, 0), bool), np.zeros(0), 0.0
+    dense, weight = free_cell_matrix(parts)
+    seen, gw, _, every = merge_columns(dense, weight)
+    return seen, gw, every
+
+
+def free_cell_matrix(parts) -> tuple:
+    """(dense (R, K) bool, weights (K,)) of the free cells of R poses, each given as
+    ``inp.fa_set`` returns it (cell ids, their weights): one column per cell any pose has,
+    ascending by id."""
     ids = np.concatenate([np.asarray(p[0], np.int64) for p in parts])
     used, first = np.unique(ids, return_index=True)
     weight = np.concatenate([np.asarray(p[1], np.float64) for p in parts])[first]
-    dense = np.zeros((len(rows), len(used)), bool)
+    dense = np.zeros((len(parts), len(used)), bool)
     for i, (c, _) in enumerate(parts):
         dense[i, np.searchsorted(used, np.asarray(c, np.int64))] = True
-    seen, gw, _, every = merge_columns(dense, weight)
-    return seen, gw, every
+    return dense, weight
 
 
 def undominated(blocks: list, n: int) -> np.ndarray:

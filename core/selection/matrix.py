@@ -96,8 +96,7 @@ def merge_columns(seen_pairs: np.ndarray, weights: np.ndarray) -> tuple:
         return np.zeros((n, 0), bool), np.zeros(0), group_of_pair
     idx = np.nonzero(live)[0]
     packed = np.packbits(seen_pairs[:, idx], axis=0).T          # (S_live, ceil(N/8)): one signature per pair
-    _, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    first, inverse = _first_rows(packed)
     order = np.argsort(first, kind="stable")                     # group g = g-th signature by first pair
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -139,17 +138,24 @@ def _seen_live(prepared, poses, rows, live_idx) -> np.ndarray:
 
 
 def _unique_rows(packed: np.ndarray) -> tuple:
-    """(distinct rows, inverse) of a uint8 matrix. Rows of up to 8 bytes (plans of up to 64
-    cameras) are compared as one integer each, far faster than ``np.unique(axis=0)``; longer
+    """(distinct rows, inverse) of a uint8 matrix (:func:`_first_rows`)."""
+    first, inverse = _first_rows(packed)
+    return packed[first], inverse
+
+
+def _first_rows(packed: np.ndarray) -> tuple:
+    """(first, inverse) of the distinct rows of a uint8 matrix: the index of each distinct
+    row's first occurrence, and each row's distinct row. Rows of up to 8 bytes (plans of up to
+    64 cameras) are compared as one integer each, far faster than ``np.unique(axis=0)``; longer
     rows (a candidate matrix: one bit per pose) by a 64-bit hash of their words, every row then
     checked byte for byte against its group's first row — any hash collision falls back to
-    ``np.unique(axis=0)``, so the result is exact. The row order differs, which
-    :func:`camplace.selection.matrix.merge_columns` renumbers away."""
+    ``np.unique(axis=0)``, so the result is exact. The distinct rows come in no particular
+    order (callers renumber them, e.g. by first occurrence)."""
     if packed.shape[1] <= 8:
         wide = np.zeros((len(packed), 8), np.uint8)
         wide[:, :packed.shape[1]] = packed
         _, first, inverse = np.unique(wide.view(np.uint64).ravel(), return_index=True, return_inverse=True)
-        return packed[first], inverse.reshape(-1)
+        return first, inverse.reshape(-1)
     n_words = (packed.shape[1] + 7) // 8
     wide = np.zeros((len(packed), n_words * 8), np.uint8)
     wide[:, :packed.shape[1]] = packed
@@ -166,9 +172,9 @@ def _unique_rows(packed: np.ndarray) -> tuple:
     step = max(1, (1 << 24) // max(1, packed.shape[1]))
     for a in range(0, len(packed), step):
         if not np.array_equal(packed[a:a + step], packed[first[inverse[a:a + step]]]):
-            sig, inverse = np.unique(packed, axis=0, return_inverse=True)
-            return sig, inverse.reshape(-1)
-    return packed[first], inverse
+            _, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
+            return first, inverse.reshape(-1)
+    return first, inverse
 
 
 def coverage_matrix(prepared, weights, candidates: CandidatePoses, progress=None, batch: int = 256,

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .matrix import merge_columns
+
 #: Columns of the screening sample (the product costs N² · this many multiply-adds).
 _SCREEN_COLUMNS = 1024
 #: Candidate (a, b) pairs checked on every column at a time.
@@ -111,17 +113,8 @@ def reduce(seen: np.ndarray, weights: np.ndarray, k: int) -> Reduced:
     sub = seen[keep]
     cols_all = sub.all(axis=0) if len(keep) else np.zeros(g, bool)
     seen_always = float(w[cols_all].sum())
-    live = sub.any(axis=0) & ~cols_all & (w > 0)
-    sub, w_live = sub[:, live], w[live]
-    if sub.shape[1]:
-        packed = np.packbits(sub, axis=0).T
-        _, first, inverse = np.unique(packed, axis=0, return_index=True, return_inverse=True)
-        order = np.argsort(first, kind="stable")
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order))
-        merged_w = np.bincount(rank[inverse.reshape(-1)], weights=w_live, minlength=len(order))
-        sub = np.ascontiguousarray(sub[:, first[order]])
-        w_live = merged_w
+    # drops the groups no kept row sees (none: a dropped row's groups are its dominator's too)
+    sub, w_live, _ = merge_columns(sub[:, ~cols_all], w[~cols_all])
     return Reduced(sub, w_live, keep, dominator, seen_always, n, g, int(n - len(keep)), time.perf_counter() - t0)
 
 
