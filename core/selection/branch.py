@@ -133,12 +133,7 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
     if k == 0 or g == 0:
         u = float(w.sum()) if k == 0 else 0.0
         return Search(tuple(range(k)), u, u, True, 0, "optimal", time.perf_counter() - t0)
-    inc = [int(r) for r in dict.fromkeys(int(r) for r in start) if 0 <= int(r) < n][:k]
-    for r in range(n):
-        if len(inc) >= k:
-            break
-        if r not in inc:
-            inc.append(r)
+    inc = padded_rows(start, k, n)
     best_rows, best = tuple(sorted(inc)), unseen_weight(seen, w, inc)
     # the pair table is summed in float64 in another order than the exact sums: its bounds are
     # widened by a relative 1e-9 of the row's own unseen weight (its error is ~G * 1e-16)
@@ -168,7 +163,7 @@ def least_unseen(seen: np.ndarray, weights: np.ndarray, k: int, start=(), time_l
         w_res = w[cols]
         u_s = float(w_res.sum())
         if u_s <= 0.0:
-            best_rows, best = _padded(chosen, k, n), 0.0
+            best_rows, best = tuple(sorted(padded_rows(chosen, k, n))), 0.0
             continue
         if cap is not None:
             # exact u(S) against the pair-table caps (the parent's float32 gains were widened)
@@ -348,11 +343,15 @@ def _best_pair(seen_t, rows, cols, w_res, beat, deadline, pairs=None) -> tuple:
     return found, None
 
 
-def _padded(chosen, k, n) -> tuple:
-    rows = list(chosen)
+def padded_rows(rows, k, n) -> list:
+    """``rows`` without repeats or rows outside 0..n-1, cut to ``k`` and filled up to ``k``
+    with the lowest other rows (a start set for a search of exactly ``k`` rows)."""
+    out = [r for r in dict.fromkeys(int(r) for r in rows) if 0 <= r < n][:k]
+    taken = set(out)
     for r in range(n):
-        if len(rows) >= k:
+        if len(out) >= k:
             break
-        if r not in rows:
-            rows.append(r)
-    return tuple(sorted(rows))
+        if r not in taken:
+            out.append(r)
+            taken.add(r)
+    return out

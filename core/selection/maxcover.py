@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import CellError
 from ..highs import new_highs
-from .branch import least_unseen, pair_table
+from .branch import least_unseen, padded_rows, pair_table
 from .reduction import mapped_rows, reduce
 
 _MISSING_HIGHS = "the exact optimizer needs highspy (pip install highspy); choose another optimizer"
@@ -454,34 +454,6 @@ def _ticker(progress, stage, limit):
     return tick
 
 
-def disjoint_bound(m, k) -> float:
-    """A lower bound on the weight any ``k`` rows of ``m`` leave unseen, from groups no two of
-    which one row sees: k rows see at most k of them, so at least all but the k heaviest stay
-    unseen. The groups are taken greedily, fewest seers first (then heaviest, then lowest)."""
-    w = np.asarray(m.weights, np.float64)
-    n, g = m.seen.shape
-    if g <= k:
-        return 0.0
-    seers = m.seen.sum(axis=0, dtype=np.int64)
-    order = np.lexsort((np.arange(g), -w, seers))
-    used = np.zeros(n, bool)
-    picked = []
-    seen_t = m.seen.T
-    for j in order:
-        if seers[j] == 0:
-            continue
-        if seers[j] > n - used.sum():
-            break
-        col = seen_t[j]
-        if not (col & used).any():
-            used |= col
-            picked.append(w[j])
-    if len(picked) <= k:
-        return 0.0
-    picked = np.sort(np.asarray(picked))
-    return float(picked[:len(picked) - k].sum())
-
-
 @dataclass(frozen=True)
 class _Plain:
     """A bare max-coverage instance (what lazy greedy and local search read of a matrix)."""
@@ -524,11 +496,11 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
     w = np.asarray(m.weights, np.float64)
     live = float(w.sum())
     tolerance = 1e-12 * max(m.total, 0.0)
-    best = tuple(sorted(_padded_rows(start, k, n)))
+    best = tuple(sorted(padded_rows(start, k, n)))
     best_unseen = float(w[~m.seen[list(best)].any(axis=0)].sum())
     # groups no row sees stay unseen whatever is chosen (the reduction drops them)
     never = float(w[~m.seen.any(axis=0)].sum())
-    lower = max(never, disjoint_bound(m, k) * (1 - 1e-12))
+    lower = never
     in_c = ~m.seen[list(best)].any(axis=0) if generate else np.ones(g, bool)
     rounds, nodes, stop, last = 0, 0, "optimal", {}
     proven = best_unseen - never <= tolerance
@@ -545,7 +517,7 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
         table = None
         if k_red >= 2 and red.seen.shape[1] and len(red.rows) ** 2 * red.seen.shape[1] <= _PAIR_TABLE_WORK:
             table = pair_table(red.seen, red.weights)
-        inc = _padded_rows(mapped_rows(red, best), k_red, len(red.rows))
+        inc = padded_rows(mapped_rows(red, best), k_red, len(red.rows))
         if red.seen.shape[1] and k_red < len(red.rows):
             # the best set over all groups is often poor over C (C is where it failed): a
             # search of C's own gives the branch and bound a far lower incumbent to prune with
@@ -559,7 +531,7 @@ def _generated(m, k, start, time_limit, progress=None, stage="exact search", bes
         nodes += out.nodes
         last = red.report()
         lower = max(lower, out.lower + never)
-        rows = tuple(sorted(_padded_rows([int(red.rows[i]) for i in out.rows], k, n)))
+        rows = tuple(sorted(padded_rows([int(red.rows[i]) for i in out.rows], k, n)))
         missed = ~m.seen[list(rows)].any(axis=0)
         unseen = float(w[missed].sum())
         if unseen < best_unseen:
@@ -613,18 +585,14 @@ def exact(m, k, time_limit=120.0, redundancy=1, memory_limit_bytes=None, progres
     t0 = time.perf_counter()
     n, g = m.seen.shape
     k = max(0, min(int(k), n))
-    if k == 0 or g == 0 or m.total <= 0:
-        rows = tuple(range(k))
-        cov = m.coverage(rows) if rows else 0.0
-        return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov, seconds=time.perf_counter() - t0)
-    if k == 1:
-        rows, cov = _best_single(m)
-        return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov, evaluations=n,
-                         seconds=time.perf_counter() - t0, report={"method": "every candidate scored (one camera)",
-                                                                   "rows_before": n, "groups_before": g})
+    if k <= 1 or g == 0 or m.total <= 0:
+        rows, cov, _, _, rep = best_rows(m, k, (), 0.0)
+        report = dict(rep, rows_before=n, groups_before=g) if rep else None
+        return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov, evaluations=n if rep else 0,
+                         seconds=time.perf_counter() - t0, report=report)
     _check_engine_memory(m, k, memory_limit_bytes)
     warm = lazy_greedy(m, k, target=2.0)
-    start = _padded_rows(warm.chosen, k, n)
+    start = padded_rows(warm.chosen, k, n)
     ls = local_search(m, start) if k < n else warm
     rows, cov, upper, proven, rep = _generated(m, k, ls.chosen, time_limit - (time.perf_counter() - t0), progress)
     if cov < ls.coverage:                     # never worse than the start (the search is exact)
@@ -642,29 +610,12 @@ def _best_single(m) -> tuple:
     return (best,), m.coverage([best])
 
 
-def _padded_rows(rows, k, n) -> list:
-    out = list(dict.fromkeys(int(r) for r in rows))[:k]
-    for i in range(n):
-        if len(out) >= k:
-            break
-        if i not in out:
-            out.append(i)
-    return out
-
-
 def search_bound(m, selection, k, time_limit=5.0, memory_limit_bytes=None, progress=None) -> tuple:
-    """(upper bound on the best ``k``-row coverage of ``m``, proven, report): the branch and
-    bound stopped at ``time_limit`` s, started from ``selection``; one row is exhaustive."""
-    k = max(0, min(int(k), m.seen.shape[0]))
-    if k == 0 or m.total <= 0 or m.seen.shape[1] == 0:
-        cov = m.coverage(list(selection)[:k]) if k else 0.0
-        return cov, True, {}
-    _check_engine_memory(m, k, memory_limit_bytes)
-    # the pair table pays for a search that runs to the end, not for a few seconds' bound
-    if k == 1:
-        rows, cov = _best_single(m)
-        return cov, True, {"method": "every candidate scored (one camera)"}
-    _, _, upper, proven, rep = _generated(m, k, selection, time_limit, progress, "upper bound", best_first=True)
+    """(upper bound on the best ``k``-row coverage of ``m``, proven, report): :func:`best_rows`
+    favouring the bound, stopped at ``time_limit`` s, started from ``selection``."""
+    if min(int(k), m.seen.shape[0]) >= 2:
+        _check_engine_memory(m, k, memory_limit_bytes)
+    _, _, upper, proven, rep = best_rows(m, k, selection, time_limit, progress, best_first=True)
     return upper, proven, rep
 
 
@@ -680,12 +631,7 @@ def _exact_highs(m, k, time_limit, r, memory_limit_bytes) -> Selection:
     if k == 0 or g == 0 or m.total <= 0:
         return Selection(warm.chosen, warm.coverage, "optimal", proven_optimal=True,
                          upper_bound=warm.coverage, seconds=time.perf_counter() - t0)
-    start = list(warm.chosen)
-    for i in range(n):                       # pad the warm start to exactly k rows
-        if len(start) >= k:
-            break
-        if i not in start:
-            start.append(i)
+    start = padded_rows(warm.chosen, k, n)
     _, h = _model(m, k, r, True, max(0.0, time_limit - (time.perf_counter() - t0)), memory_limit_bytes)
     counts = _counts(m, start)
     y = (counts >= r).astype(np.float64)
@@ -805,7 +751,7 @@ def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None, pro
             rows, cov = _best_single(m)
             return Selection(rows, cov, "optimal", proven_optimal=True, upper_bound=cov)
         _check_engine_memory(m, k, memory_limit_bytes)
-        start = searched[k].chosen if k in searched else _padded_rows(greedy_all.chosen[:k], k, n)
+        start = searched[k].chosen if k in searched else padded_rows(greedy_all.chosen[:k], k, n)
         rows, cov, upper, proven, rep = _generated(m, k, start, left(), progress, f"exact search, {k} cameras")
         return Selection(rows, cov, "optimal" if proven else "time_limit", proven_optimal=proven,
                          upper_bound=upper, report=rep)
@@ -814,7 +760,7 @@ def min_cameras(m, target, k_max, time_limit=120.0, memory_limit_bytes=None, pro
     searched = {}
     count = None
     for k in range(1, k_max + 1):
-        prefix = _padded_rows(greedy_all.chosen[:k], k, n)
+        prefix = padded_rows(greedy_all.chosen[:k], k, n)
         sel = local_search(m, prefix) if k < n else Selection(tuple(prefix), m.coverage(prefix), "lazy-greedy")
         searched[k] = sel
         if sel.coverage >= target - _REACH:
