@@ -62,7 +62,7 @@ def matrix_details(m: CoverageMatrix, rows, k, over, redundancy=1, use_lp=True, 
     return out
 
 
-def pose_set_bound(prepared, weights, cameras, pose_sets, time_limit=5.0) -> tuple:
+def pose_set_bound(prepared, weights, cameras, pose_sets, time_limit=5.0, plan_seen=None) -> tuple:
     """(bound, kind, proven): an upper bound on the best coverage of ``len(cameras)`` poses
     among ``pose_sets`` (lists of orientation sets as ``prepared.score`` takes them), r = 1.
 
@@ -73,6 +73,7 @@ def pose_set_bound(prepared, weights, cameras, pose_sets, time_limit=5.0) -> tup
     is a lower bound on what they leave unseen over all pairs. While the best k poses found
     over C miss pairs outside C, those join C; when they miss nothing outside it, they are the
     optimum. The bound is the best proven within ``time_limit`` s (at least one round).
+    ``plan_seen``: the support pairs the plan sees (bool), if the caller has them.
     """
     mc = maxcover
     t0 = time.perf_counter()
@@ -91,21 +92,23 @@ def pose_set_bound(prepared, weights, cameras, pose_sets, time_limit=5.0) -> tup
                            tuple(p for p, _ in flat) + tuple(c.pose for c in cameras),
                            tuple("pose set" for _ in flat) + tuple("plan" for _ in cameras))
     plan_rows = list(range(len(flat), len(flat) + k))
-    own = prepared.seen([c.pose for c in cameras], rows=[c.candidate for c in cameras]).any(axis=0)
-    in_c = ~own & (weights > 0)
+    if plan_seen is None:
+        plan_seen = prepared.seen([c.pose for c in cameras], rows=[c.candidate for c in cameras]).any(axis=0)
+    in_c = ~plan_seen & (weights > 0)
     lower = 0.0
-    best_unseen = float(weights[~own & (weights > 0)].sum())
+    best_unseen = float(weights[in_c].sum())
     start = plan_rows
     proven = best_unseen <= 0
     seen_c = np.zeros((len(cands), 0), bool)           # columns over C, grown by each round's new pairs
     w_cols = np.zeros(0)
+    no_pair_map = np.full(len(weights), -1, np.int64)  # the search reads only seen, weights and total
     new = in_c
     while not proven:
         # only the pairs new to C are scored; the matrix over C is the old one with their columns
         part = coverage_matrix(prepared, np.where(new, weights, 0.0), cands, total=total)
         seen_c = np.hstack([seen_c, part.seen])
         w_cols = np.concatenate([w_cols, part.weights])
-        m = CoverageMatrix(cands, seen_c, w_cols, total, part.group_of_pair)
+        m = CoverageMatrix(cands, seen_c, w_cols, total, no_pair_map)
         left = max(0.0, time_limit - (time.perf_counter() - t0))
         rows, _, upper, done, _ = mc.best_rows(m, k, start, left, best_first=True, generate=False)
         # over C at least w(C) - upper * total stays unseen, so over all pairs no less
@@ -151,7 +154,8 @@ def residual_bound(prepared, weights, cameras, pose_sets, over, redundancy=1, ti
                          tuple("plan" for _ in cameras))
     m_own = coverage_matrix(prepared, weights, own)
     cov = m_own.coverage(range(k))
-    residual = np.where(m_own.seen_pairs(range(k)), 0.0, weights)
+    plan_seen = m_own.seen_pairs(range(k))
+    residual = np.where(plan_seen, 0.0, weights)
     # One scoring call over every set: the residual has few pairs left, and many sets share
     # one pass over the steps per position (sight_lines.score_orientations_shared).
     gains = prepared.score([s for sets in pose_sets for s in sets], residual).ravel() / total
@@ -159,7 +163,7 @@ def residual_bound(prepared, weights, cameras, pose_sets, over, redundancy=1, ti
     value, kind = cov + top, "submodular (f(S) + k largest residual gains)"
     if redundancy == 1:
         searched, how, proven = pose_set_bound(prepared, weights, cameras, pose_sets,
-                                               5.0 if time_limit is None else time_limit)
+                                               5.0 if time_limit is None else time_limit, plan_seen)
         if searched <= value:
             value = searched
             kind = f"{how}: the optimum" if proven else how
