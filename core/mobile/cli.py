@@ -62,7 +62,10 @@ def plan(args, bar, write, cache=None) -> int:
         _print_summary(doc)
         for s in doc["search"]:
             took = doc["timings_s"].get(f"search_{s['sensors']}_sensors")
-            print(f"  {s['sensors']} sensor(s): J = {s['cost']:.6g}, {s['hs_cells']} human cells shadowed, "
+            # -1: one sensor chosen from the scan's per-pose sums, its shadowed cells not counted
+            shadowed = "shadowed human cells not counted" if s["hs_cells"] < 0 else \
+                f"{s['hs_cells']} human cells shadowed"
+            print(f"  {s['sensors']} sensor(s): J = {s['cost']:.6g}, {shadowed}, "
                   f"{'proven optimal' if s['proven_optimal'] else 'not proven optimal'} ({s['method']}"
                   f"{'' if took is None else f', {took:.1f} s'}{'; ' + s['note'] if s['note'] else ''})")
         print(f"stop: {doc['stop_reason']}")
